@@ -487,9 +487,9 @@ def _sort_row(cols, vals, first, end):
 
 @njit(cache=True)
 def ppe_matrix(pos, kind, density, unknown, centres, start, short_end, end, indices, re,
-               diagonal_shift, row_of_centre, pc_radius):
+               diagonal_shift, row_of_centre, pc_radius, first_row, end_row, index_like):
     """CSR rows of the symmetric PPE matrix A for the centres that are unknowns, and of its
-    preconditioning matrix P.
+    preconditioning matrix P, in the layout PETSc's AIJ matrices store.
 
     The equation is the MPS Laplacian of p/rho multiplied by -lambda0 n0/(2d):
         sum_j a_ij (p_i - p_j) + shift p_i = rhs_i,   a_ij = w_ij 2/(rho_i + rho_j),
@@ -504,40 +504,44 @@ def ppe_matrix(pos, kind, density, unknown, centres, start, short_end, end, indi
     SPD matrix with A's boundary conditions, spectrally close to A, on which a multigrid or an
     incomplete factorisation is several times cheaper to build and apply (CG still solves A).
     pc_radius <= 0: no P (its arrays are empty).
-    Returns (indptr, global columns, values) of A, then of P.
+
+    This rank's rows are the global rows [first_row, end_row) (end_row < 0: every column is
+    local). Each matrix comes split as MPIAIJ keeps it, so PETSc takes the arrays as they are:
+    (indptr, columns - first_row, values) of the columns in that range (the "diagonal block";
+    on one rank the whole matrix), then (indptr, global columns, values) of the others. Index
+    arrays have the dtype of index_like (PETSc's integer). Returns (A's six arrays, P's six).
     """
     m = centres.shape[0]
+    if end_row < 0:
+        end_row = np.iinfo(np.int64).max
     nrows = 0
     bound = 0
+    longest = 1
     for k in range(m):
         if row_of_centre[k] >= 0:
             nrows += 1
             bound += end[k] - start[k] + 1
+            longest = max(longest, end[k] - start[k] + 1)
     with_pc = pc_radius > 0.0
-    # one sweep; rows are written in order straight into arrays of the upper-bound length
-    # (every list neighbour + the diagonal), each where the previous one ended: each pair's
-    # distance is computed once and nothing is copied
-    rp = np.zeros(nrows + 1, np.int64)
-    rp_pc = np.zeros(nrows + 1 if with_pc else 1, np.int64)
-    cols = np.empty(bound, np.int64)
-    vals = np.empty(bound, np.float64)
-    bound_pc = bound if with_pc else 0
-    cols_pc = np.empty(bound_pc, np.int64)
-    vals_pc = np.empty(bound_pc, np.float64)
-    f = 0
-    f_pc = 0
+    out_a = _csr_pair(nrows, bound, index_like)
+    out_p = _csr_pair(nrows if with_pc else 0, bound if with_pc else 0, index_like)
+    # one sweep; a row is gathered (each pair's distance computed once), sorted, and appended
+    # to the diagonal and off-diagonal blocks, each where its previous row ended
+    cols = np.empty(longest, np.int64)
+    vals = np.empty(longest, np.float64)
+    cols_pc = np.empty(longest, np.int64)
+    vals_pc = np.empty(longest, np.float64)
+    fill_a = np.zeros(2, np.int64)
+    fill_p = np.zeros(2, np.int64)
     for k in range(m):
         row = row_of_centre[k]
         if row < 0:
             continue
         i = centres[k]
-        first = f
-        first_pc = f_pc
-        cols[f] = unknown[i]
-        f += 1
-        if with_pc:
-            cols_pc[f_pc] = unknown[i]
-            f_pc += 1
+        cols[0] = unknown[i]
+        cols_pc[0] = unknown[i]
+        f = 1
+        f_pc = 1
         diag = diagonal_shift
         lumped = 0.0
         # the list row is two runs (short radius, then the rest), each ascending in local index
@@ -569,15 +573,51 @@ def ppe_matrix(pos, kind, density, unknown, centres, start, short_end, end, indi
                         f_pc += 1
                     else:
                         lumped += a
-        vals[first] = diag
-        _sort_row(cols, vals, first, f)
-        rp[row + 1] = f
+        vals[0] = diag
+        _sort_row(cols, vals, 0, f)
+        _append_row(out_a, fill_a, row, cols, vals, f, first_row, end_row)
         if with_pc:
             # a row left with no coupling keeps A's diagonal: lumped, it would be near-singular
-            vals_pc[first_pc] = diag - lumped if f_pc > first_pc + 1 else diag
-            _sort_row(cols_pc, vals_pc, first_pc, f_pc)
-            rp_pc[row + 1] = f_pc
-    return rp, cols[:f], vals[:f], rp_pc, cols_pc[:f_pc], vals_pc[:f_pc]
+            vals_pc[0] = diag - lumped if f_pc > 1 else diag
+            _sort_row(cols_pc, vals_pc, 0, f_pc)
+            _append_row(out_p, fill_p, row, cols_pc, vals_pc, f_pc, first_row, end_row)
+    return _csr_trim(out_a, fill_a), _csr_trim(out_p, fill_p)
+
+
+@njit(cache=True, inline="always")
+def _csr_pair(nrows, bound, index_like):
+    it = index_like.dtype
+    return (np.zeros(nrows + 1, it), np.empty(bound, it), np.empty(bound, np.float64),
+            np.zeros(nrows + 1, it), np.empty(bound, it), np.empty(bound, np.float64))
+
+
+@njit(cache=True, inline="always")
+def _append_row(out, fill, row, cols, vals, f, lo, hi):
+    """Append one sorted row: columns in [lo, hi) to the diagonal block (renumbered from 0),
+    the others to the off-diagonal block (global)."""
+    rp_d, cols_d, vals_d, rp_o, cols_o, vals_o = out
+    a = fill[0]
+    b = fill[1]
+    for q in range(f):
+        c = cols[q]
+        if lo <= c and c < hi:
+            cols_d[a] = c - lo
+            vals_d[a] = vals[q]
+            a += 1
+        else:
+            cols_o[b] = c
+            vals_o[b] = vals[q]
+            b += 1
+    fill[0] = a
+    fill[1] = b
+    rp_d[row + 1] = a
+    rp_o[row + 1] = b
+
+
+@njit(cache=True, inline="always")
+def _csr_trim(out, fill):
+    rp_d, cols_d, vals_d, rp_o, cols_o, vals_o = out
+    return (rp_d, cols_d[:fill[0]], vals_d[:fill[0]], rp_o, cols_o[:fill[1]], vals_o[:fill[1]])
 
 
 @njit(cache=True)

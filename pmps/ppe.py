@@ -7,6 +7,8 @@ made anew when the number of rows changes; the previous pressure is the initial 
 preconditioners are built on a sparser matrix of the same rows (kernels.ppe_matrix's P), CG
 solves the full one to a true-residual tolerance.
 """
+import numpy as np
+
 from .errors import SolverError
 from .kernels import split_diagonal_block
 from .petsc import PETSc
@@ -42,16 +44,20 @@ class PressureSolver:
         self.iterations = 0
         self.total_iterations = 0
         self.sparser_pc_matrix = False
+        # an empty array of PETSc's integer type: kernels.ppe_matrix writes its indices in it
+        self.index_like = np.empty(0, PETSc.IntType)
 
     def solve(self, matrix, preconditioner, rhs, guess, n_global):
         """Solve A p = rhs for this rank's rows; returns p for those rows.
 
-        matrix, preconditioner: local CSR (row pointer, global column numbers, values) of A and
-        of the matrix the PC is built on (None: A itself). Raises SolverError when the KSP does
+        matrix, preconditioner: this rank's rows of A and of the matrix the PC is built on (None:
+        A itself), as kernels.ppe_matrix gives them or as (row pointer, global columns, values). Raises SolverError when the KSP does
         not converge (the caller reports step and time).
         """
         m = len(rhs)
-        first_row = (self.comm.exscan(m) or 0) if self.comm.size > 1 else 0
+        # only rows with global columns still to be split need their offset
+        first_row = ((self.comm.exscan(m) or 0) if self.comm.size > 1 and len(matrix) == 3
+                     else 0)
         A = self._matrix(matrix, m, n_global, first_row)
         P = (self._matrix(preconditioner, m, n_global, first_row) if preconditioner is not None
              else A)
@@ -87,18 +93,23 @@ class PressureSolver:
         return p
 
     def _matrix(self, csr, m, n_global, first_row):
-        """An AIJ matrix on the run's communicator over these CSR rows. PETSc uses the arrays in
-        place (kept alive with the Mat): on one rank as they are, on several split into the
-        diagonal block and the rest (MPIAIJ's own layout; the unsplit form costs a row-by-row
-        insertion that was a sixth of a step at 80k particles on 2 ranks)."""
+        """An AIJ matrix on the run's communicator over these rows. PETSc uses the arrays in
+        place (kept alive with the Mat). csr: the six arrays of kernels.ppe_matrix (diagonal
+        block with local columns, the rest with global ones: MPIAIJ's own layout, built by the
+        kernel in PETSc's integer type), or (indptr, global columns, values), split here. The
+        unsplit form's row-by-row insertion was a sixth of a step at 80k particles on 2 ranks,
+        a split in a separate pass (and a cast to PETSc's integers) a twelfth."""
         it = PETSc.IntType
-        rows, cols, vals = csr
+        if len(csr) == 3:
+            csr = split_diagonal_block(*csr, first_row, first_row + m)
+        rd, cd, vd, ro, co, vo = (a.astype(it, copy=False) if a.dtype.kind == "i" else a
+                                  for a in csr)
         if self.comm.size == 1:
-            data = (rows.astype(it), cols.astype(it), vals)
+            if len(co):
+                raise ValueError("columns outside the rows of a one-rank matrix")
+            data = (rd, cd, vd)
         else:
-            rd, cd, vd, ro, co, vo = split_diagonal_block(rows, cols, vals, first_row,
-                                                          first_row + m)
-            data = ((rd.astype(it), cd.astype(it), vd), (ro.astype(it), co.astype(it), vo))
+            data = ((rd, cd, vd), (ro, co, vo))
         M = PETSc.Mat().createAIJWithArrays(size=((m, n_global), (m, n_global)), csr=data,
                                             comm=self.comm)
         M.setOption(PETSc.Mat.Option.SYMMETRIC, True)

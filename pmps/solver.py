@@ -405,16 +405,18 @@ class Simulation:
         scale = self.lambda0 * self.n0_lap / (2 * self.dim)
         pc_radius = (self.pc_radius if self.pressure_solver.wants_sparser_pc_matrix(n_global)
                      else 0.0)
-        matrices = K.ppe_matrix(L["position"], L["kind"], L["density"], unknown, c, self.start,
-                                self.short_end, self.end, self.indices, self.re_lap, scale * shift,
-                                rows_local, pc_radius)
+        a_csr, pc_csr = K.ppe_matrix(L["position"], L["kind"], L["density"], unknown, c,
+                                      self.start, self.short_end, self.end, self.indices,
+                                      self.re_lap, scale * shift, rows_local, pc_radius, offset,
+                                      offset + n_rows if self.decomp.size > 1 else -1,
+                                      self.pressure_solver.index_like)
         source = self.source_term(dt, n_now, n_star, div)
         p_old = L["pressure"][c[unknown_centre]]
         rhs = -scale * (source[unknown_centre] - shift * p_old)
         t1 = _t.perf_counter()
         try:
-            p_rows = self.pressure_solver.solve(matrices[:3], matrices[3:] if pc_radius > 0
-                                                else None, rhs, p_old, n_global)
+            p_rows = self.pressure_solver.solve(a_csr, pc_csr if pc_radius > 0 else None, rhs,
+                                                p_old, n_global)
         except SolverError as e:
             raise SolverError(f"step {self.step_count + 1}, t = {self.time + dt:.6g} s: {e}") from None
         t2 = _t.perf_counter()
