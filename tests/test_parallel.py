@@ -113,6 +113,36 @@ def test_slabs_stay_balanced_and_particles_conserved(ranks):
     assert worst < 0.15
 
 
+def _preconditioner_check(ranks, *petsc):
+    import json
+    import subprocess
+    from conftest import PYTHON, ROOT, pmps_env
+    # l0 = 3.7 mm: ~7,000 rows, above the size where the default becomes hypre
+    cmd = ["mpiexec", "--quiet", "-n", str(ranks), PYTHON,
+           str(ROOT / "tests" / "mpi_preconditioner.py"), str(0.25 / 68), *petsc]
+    r = subprocess.run(cmd, cwd=ROOT, env=pmps_env(), capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return json.loads(r.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.mpi
+@pytest.mark.parametrize("ranks", [1, 2, 3])
+def test_default_multigrid_is_symmetric_positive_definite(ranks):
+    """CG is valid only with a symmetric positive definite preconditioner. The default V-cycle
+    (forward l1-Gauss-Seidel down, backward up) is one, on one rank and across ranks."""
+    res = _preconditioner_check(ranks)
+    assert res["pc"] == "hypre" and res["rows"] > 5000
+    assert res["asymmetry"] < 1e-10
+    assert res["min_rayleigh"] > 0.0
+
+
+@pytest.mark.mpi
+def test_preconditioner_check_sees_a_nonsymmetric_v_cycle():
+    """The same forward sweep down and up is not symmetric: the check above must see it."""
+    res = _preconditioner_check(2, "hypre_boomeramg_relax_type_up", "l1-Gauss-Seidel")
+    assert res["asymmetry"] > 1e-3
+
+
 # ----------------------------------------------------------------------------------------------
 # the initial particles built slab by slab (geometry.build_local_layout)
 # ----------------------------------------------------------------------------------------------
