@@ -15,8 +15,10 @@ from .petsc import PETSc
 
 
 # Without -pc_type, the preconditioner follows the size of the system: below SMALL_SYSTEM rows
-# block Jacobi with incomplete Cholesky costs least per step; above, an algebraic multigrid
-# (hypre's BoomerAMG where PETSc has hypre, else GAMG) keeps CG's iterations bounded as N grows.
+# a one-level method costs least per step (nothing to set up): on one rank SSOR with Eisenstat's
+# trick, on several (PETSc has that trick for sequential matrices only) block Jacobi with
+# incomplete Cholesky; above, an algebraic multigrid (hypre's BoomerAMG where PETSc has hypre,
+# else GAMG) keeps CG's iterations bounded as N grows.
 SMALL_SYSTEM = 5000
 # BoomerAMG for 2D Poisson-like matrices: HMIS coarsening, ext+i interpolation and aggressive
 # coarsening of the first level keep the set-up (every step: the matrix changes) cheap while CG
@@ -36,6 +38,11 @@ HYPRE_DEFAULTS = {
     "pc_hypre_boomeramg_relax_type_up": "backward-l1-Gauss-Seidel",
 }
 BJACOBI_DEFAULTS = {"sub_pc_type": "icc"}
+# SSOR-preconditioned CG with Eisenstat's trick (Eisenstat 1981, SIAM J. Sci. Stat. Comput. 2:1):
+# an iteration costs about one product with A instead of a product and two triangular solves.
+# omega = 1.5 measured best on the 1k dam break (1.4-1.6 within 1 %); it needs ~1.4x the
+# iterations of ICC(0) and is 6-16 % faster a step at 1k-5k particles.
+EISENSTAT_DEFAULTS = {"pc_eisenstat_omega": "1.5"}
 MULTIGRID = ("hypre", "gamg", "ml")
 
 
@@ -65,6 +72,8 @@ class PressureSolver:
         first_row = ((self.comm.exscan(m) or 0) if self.comm.size > 1 and len(matrix) == 3
                      else 0)
         A = self._matrix(matrix, m, n_global, first_row)
+        if self.pc_type(n_global) == "eisenstat":
+            preconditioner = None  # Eisenstat's trick is SSOR of the operator itself
         P = (self._matrix(preconditioner, m, n_global, first_row) if preconditioner is not None
              else A)
         self.sparser_pc_matrix = P is not A
@@ -139,7 +148,8 @@ class PressureSolver:
         self.ksp.setInitialGuessNonzero(True)
         if self.auto_pc:
             pc_type = self.default_pc(n_global)
-            defaults = {"hypre": HYPRE_DEFAULTS, "bjacobi": BJACOBI_DEFAULTS}.get(pc_type, {})
+            defaults = {"hypre": HYPRE_DEFAULTS, "bjacobi": BJACOBI_DEFAULTS,
+                        "eisenstat": EISENSTAT_DEFAULTS}.get(pc_type, {})
             opts = PETSc.Options()
             for k, v in defaults.items():  # the user's settings win
                 if not opts.hasName(self.options_prefix + k):
@@ -158,10 +168,9 @@ class PressureSolver:
         incomplete factorisations do not (measured at 1k rows: more iterations, no gain)."""
         return self.pc_type(n_global) in MULTIGRID
 
-    @staticmethod
-    def default_pc(n_global):
+    def default_pc(self, n_global):
         if n_global < SMALL_SYSTEM:
-            return "bjacobi"
+            return "eisenstat" if self.comm.size == 1 else "bjacobi"
         return "hypre" if PETSc.Sys.hasExternalPackage("hypre") else "gamg"
 
     def describe(self):

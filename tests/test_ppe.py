@@ -95,11 +95,16 @@ def test_manufactured_quadratic_solution_petsc():
     try:
         s = PressureSolver(MPI.COMM_SELF)
         p = s.solve((rp, cols, vals), None, rhs, np.zeros(len(free)), len(free))
-        # the same with the preconditioner built on the nearest-ring matrix
+        # the same with a multigrid built on the nearest-ring matrix
         _, _, _, pc = assemble(pos, dirichlet, re_l, l0, pc_radius=1.5, with_pc=True)
-        p_pc = s.solve((rp, cols, vals), pc, rhs, np.zeros(len(free)), len(free))
+        opts["mg_pc_type"] = "hypre"
+        opts["mg_ksp_rtol"] = 1e-13
+        mg = PressureSolver(MPI.COMM_SELF, options_prefix="mg_")
+        p_pc = mg.solve((rp, cols, vals), pc, rhs, np.zeros(len(free)), len(free))
+        assert mg.describe() == "cg+hypre (on the nearest ring)"
     finally:
-        del opts["ksp_rtol"]
+        for k in ("ksp_rtol", "mg_pc_type", "mg_ksp_rtol"):
+            del opts[k]
     assert np.max(np.abs(p - exact[free])) < 1e-8 * exact.max()
     assert np.max(np.abs(p_pc - exact[free])) < 1e-8 * exact.max()
 
