@@ -2,7 +2,10 @@
 
 Each row is a separate `mpiexec -n P python3 -m pmps bench --worker ...` so that timings include
 nothing of the others. Times are per step, after the first steps (JIT and PETSc set-up) are
-discarded; the split comes from the solver's own timers (the slowest rank's).
+discarded; the split comes from the solver's own timers (the slowest rank's). The table is run
+--repeat times, the rows interleaved, and each row keeps its fastest run: on a shared machine other
+work can only slow a run down, and interleaving spreads slow phases over all rows. The spread of
+the runs is reported with it.
 """
 import argparse
 import json
@@ -27,23 +30,30 @@ def main(argv):
     p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k (default: the standard table)")
     p.add_argument("--ranks", default="1,2", help="comma list of rank counts (with --sizes)")
     p.add_argument("--out", default="bench/results.md")
+    p.add_argument("--repeat", type=int, default=3, help="runs of each row; the fastest is kept")
     args, petsc = p.parse_known_args(argv)
     if args.worker:
         return _worker(args.size, petsc)
-    rows = []
     plan = ([(s, int(r)) for s in args.sizes.split(",") for r in args.ranks.split(",")]
             if args.sizes else DEFAULT_ROWS)
-    for size, ranks in plan:
-        cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
-               "--worker", "--size", size] + petsc
-        print("pmps bench:", " ".join(cmd[3:]), flush=True)
-        r = subprocess.run(cmd, capture_output=True, text=True)
-        if r.returncode != 0:
-            print(r.stdout, r.stderr, file=sys.stderr)
-            return 1
-        row = json.loads(r.stdout.strip().splitlines()[-1])
-        rows.append(row)
-        print("  ", _line(row), flush=True)
+    runs = {key: [] for key in plan}
+    for rep in range(max(1, args.repeat)):
+        for size, ranks in plan:
+            cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
+                   "--worker", "--size", size] + petsc
+            print(f"pmps bench: run {rep + 1}:", " ".join(cmd[3:]), flush=True)
+            r = subprocess.run(cmd, capture_output=True, text=True)
+            if r.returncode != 0:
+                print(r.stdout, r.stderr, file=sys.stderr)
+                return 1
+            row = json.loads(r.stdout.strip().splitlines()[-1])
+            runs[(size, ranks)].append(row)
+            print("  ", _line(row), flush=True)
+    rows = []
+    for key in plan:
+        best = min(runs[key], key=lambda r: r["wall_per_step_s"])
+        best["runs_us_per_particle_step"] = [r["us_per_particle_step"] for r in runs[key]]
+        rows.append(best)
     _write(rows, Path(args.out), petsc)
     return 0
 
@@ -113,26 +123,37 @@ def _write(rows, out, petsc):
         "Times per step after 5 warm-up steps, per fluid particle; the split is the slowest rank's "
         "(neighbours: migration, ghosts and the neighbour list; rest: viscosity, prediction, "
         "collision, number density, gradient). The wall time per simulated second is estimated "
-        "from the Courant-limited time step at u = sqrt(2 g 2a).", "",
-        "| size | fluid particles | ranks | µs/particle-step | neighbours | PPE assembly | PPE solve "
-        "| rest | CG it/step | peak MiB/rank | solver | est. wall s per simulated s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "from the Courant-limited time step at u = sqrt(2 g 2a). Each row is the fastest of "
+        f"{len(rows[0]['runs_us_per_particle_step'])} interleaved runs (other work on a shared "
+        "machine only slows a run down); 'all runs' gives their range.", "",
+        "| size | fluid particles | ranks | µs/particle-step | all runs | neighbours | PPE assembly "
+        "| PPE solve | rest | CG it/step | peak MiB/rank | solver | est. wall s per simulated s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s = r["split_us_per_particle_step"]
         lines.append(
             f"| {r['size']} | {r['fluid_particles']} | {r['ranks']} | {r['us_per_particle_step']:.2f} "
+            f"| {min(r['runs_us_per_particle_step']):.2f}–{max(r['runs_us_per_particle_step']):.2f} "
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} | {s['rest']:.2f} "
             f"| {r['cg_iterations_per_step']:.1f} | {r['peak_memory_mib_per_rank']:.0f} | {r['solver']} "
             f"| {r['est_wall_per_simulated_second_s']:.0f} |")
     by = {(r["size"], r["ranks"]): r for r in rows}
+
+    def efficiency(one, two):
+        """of the fastest runs, and the range over the repeats taken pairwise"""
+        best = one["us_per_particle_step"] / (2 * two["us_per_particle_step"])
+        pairs = [a / (2 * b) for a, b in zip(one["runs_us_per_particle_step"],
+                                             two["runs_us_per_particle_step"])]
+        return f"{best:.0%} (run by run {min(pairs):.0%}–{max(pairs):.0%})"
     eff = []
     for size in SIZES:
         if (size, 1) in by and (size, 2) in by:
-            e = by[(size, 1)]["wall_per_step_s"] / (2 * by[(size, 2)]["wall_per_step_s"])
-            eff.append(f"- {size}: parallel efficiency 1 -> 2 ranks {e:.0%}")
+            eff.append(f"- {size}: parallel efficiency 1 -> 2 ranks "
+                       f"{efficiency(by[(size, 1)], by[(size, 2)])}")
     if ("20k", 1) in by and ("40k", 2) in by:
-        e = by[("20k", 1)]["us_per_particle_step"] / (by[("40k", 2)]["us_per_particle_step"] * 2)
-        eff.append(f"- weak scaling, 20k on 1 rank -> 40k on 2 ranks: efficiency {e:.0%}")
+        # the same work per rank: wall time per step 20k/1 over 40k/2 (~ us ratio / 2 per particle)
+        eff.append("- weak scaling, 20k on 1 rank -> 40k on 2 ranks: efficiency "
+                   f"{efficiency(by[('20k', 1)], by[('40k', 2)])}")
     if eff:
         lines += ["", "Scaling (wall time per step):"] + eff
     lines += ["", "Reference: MPS-Basic (C++, Eigen BiCGSTAB + Jacobi, OpenMP) on this kind of machine: "
