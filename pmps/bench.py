@@ -17,9 +17,15 @@ from pathlib import Path
 
 SIZES = {"1k": 24, "20k": 100, "40k": 141, "80k": 200}  # columns of the 0.25 m water column
 STEPS = {"1k": 200, "20k": 30, "40k": 20, "80k": 12}
-# (size, ranks) rows of the default table: 1 and 2 ranks at each size, plus 40k on 2 ranks for
-# weak scaling against 20k on 1
-DEFAULT_ROWS = [("1k", 1), ("1k", 2), ("20k", 1), ("20k", 2), ("40k", 2), ("80k", 1), ("80k", 2)]
+# (size, ranks, start) rows of the default table: 1 and 2 ranks at each size, plus 40k on 2 ranks
+# for weak scaling against 20k on 1, timed from the start (particles still on the lattice, the
+# column just released); and at 1k and 20k once more in the developed flow (the surge running
+# along the floor at t = DEVELOPED s), which costs more a step: particles off the lattice make
+# the kernels' distance tests unpredictable and CG needs more iterations
+DEVELOPED = 0.1
+DEFAULT_ROWS = [("1k", 1, 0.0), ("1k", 2, 0.0), ("20k", 1, 0.0), ("20k", 2, 0.0), ("40k", 2, 0.0),
+                ("80k", 1, 0.0), ("80k", 2, 0.0), ("1k", 1, DEVELOPED), ("20k", 1, DEVELOPED),
+                ("20k", 2, DEVELOPED)]
 WARMUP = 5
 
 
@@ -27,27 +33,28 @@ def main(argv):
     p = argparse.ArgumentParser(prog="pmps bench", description=__doc__)
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--size", default="1k")
+    p.add_argument("--from-time", type=float, default=0.0, help=argparse.SUPPRESS)
     p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k (default: the standard table)")
     p.add_argument("--ranks", default="1,2", help="comma list of rank counts (with --sizes)")
     p.add_argument("--out", default="bench/results.md")
     p.add_argument("--repeat", type=int, default=3, help="runs of each row; the fastest is kept")
     args, petsc = p.parse_known_args(argv)
     if args.worker:
-        return _worker(args.size, petsc)
-    plan = ([(s, int(r)) for s in args.sizes.split(",") for r in args.ranks.split(",")]
+        return _worker(args.size, args.from_time, petsc)
+    plan = ([(s, int(r), 0.0) for s in args.sizes.split(",") for r in args.ranks.split(",")]
             if args.sizes else DEFAULT_ROWS)
     runs = {key: [] for key in plan}
     for rep in range(max(1, args.repeat)):
-        for size, ranks in plan:
+        for size, ranks, t0 in plan:
             cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
-                   "--worker", "--size", size] + petsc
+                   "--worker", "--size", size, "--from-time", str(t0)] + petsc
             print(f"pmps bench: run {rep + 1}:", " ".join(cmd[3:]), flush=True)
             r = subprocess.run(cmd, capture_output=True, text=True)
             if r.returncode != 0:
                 print(r.stdout, r.stderr, file=sys.stderr)
                 return 1
             row = json.loads(r.stdout.strip().splitlines()[-1])
-            runs[(size, ranks)].append(row)
+            runs[(size, ranks, t0)].append(row)
             print("  ", _line(row), flush=True)
     rows = []
     for key in plan:
@@ -58,7 +65,7 @@ def main(argv):
     return 0
 
 
-def _worker(size, petsc):
+def _worker(size, from_time, petsc):
     from .case import load_case
     from .geometry import build_local_particles
     from .petsc import init
@@ -71,6 +78,8 @@ def _worker(size, petsc):
     from .solver import Simulation
     comm = MPI.COMM_WORLD
     sim = Simulation(case, build_local_particles(case, comm), comm)
+    while sim.time < from_time - 1e-12:
+        sim.advance(from_time)
     for _ in range(WARMUP):
         sim.advance(1.0)
     sim.timers = dict.fromkeys(sim.timers, 0.0)
@@ -91,7 +100,7 @@ def _worker(size, petsc):
     # steps per simulated second of the full dam break: Courant-limited by the front speed
     u_typical = np.sqrt(2 * 9.81 * 0.5)
     steps_per_s = u_typical / (case.data["time"]["courant"] * sim.l0)
-    row = {"size": size, "ranks": comm.size, "fluid_particles": int(n_fluid), "all_particles": int(n_all),
+    row = {"size": size, "ranks": comm.size, "from_time_s": from_time, "fluid_particles": int(n_fluid), "all_particles": int(n_all),
            "steps": n, "wall_per_step_s": per_step,
            "us_per_particle_step": 1e6 * per_step / n_fluid,
            "split_us_per_particle_step": {k: 1e6 * v / n_fluid for k, v in timers.items()},
@@ -104,9 +113,14 @@ def _worker(size, petsc):
     return 0
 
 
+def _flow(r):
+    t0 = r.get("from_time_s", 0.0)
+    return "start" if t0 == 0.0 else f"developed (t = {t0:g} s)"
+
+
 def _line(r):
     s = r["split_us_per_particle_step"]
-    return (f"{r['size']:>4} {r['fluid_particles']:6d} fluid, {r['ranks']} rank(s): "
+    return (f"{r['size']:>4} {r['fluid_particles']:6d} fluid, {r['ranks']} rank(s), {_flow(r)}: "
             f"{r['us_per_particle_step']:.2f} us/particle-step (neighbours {s['neighbours']:.2f}, "
             f"assembly {s['ppe_assembly']:.2f}, solve {s['ppe_solve']:.2f}, rest {s['rest']:.2f}); "
             f"CG {r['cg_iterations_per_step']:.1f} it/step; {r['peak_memory_mib_per_rank']:.0f} MiB/rank")
@@ -120,24 +134,28 @@ def _write(rows, out, petsc):
         "# pmps benchmark: dam break (cases/dam_break.toml at four spacings)", "",
         f"Machine: {host.nodename} {host.machine}, {os.cpu_count()} cores; written "
         f"{time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())} by `./run.sh bench` {' '.join(petsc)}", "",
-        "Times per step after 5 warm-up steps, per fluid particle; the split is the slowest rank's "
+        "Times per step after 5 warm-up steps, per fluid particle, timed from the start (flow "
+        "'start': particles still near their lattice) or from the developed flow (the surge on the "
+        f"floor at t = {DEVELOPED:g} s; a step costs more there). The split is the slowest rank's "
         "(neighbours: migration, ghosts and the neighbour list; rest: viscosity, prediction, "
         "collision, number density, gradient). The wall time per simulated second is estimated "
         "from the Courant-limited time step at u = sqrt(2 g 2a). Each row is the fastest of "
         f"{len(rows[0]['runs_us_per_particle_step'])} interleaved runs (other work on a shared "
         "machine only slows a run down); 'all runs' gives their range.", "",
-        "| size | fluid particles | ranks | µs/particle-step | all runs | neighbours | PPE assembly "
-        "| PPE solve | rest | CG it/step | peak MiB/rank | solver | est. wall s per simulated s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "| size | fluid particles | ranks | flow | µs/particle-step | all runs | neighbours "
+        "| PPE assembly | PPE solve | rest | CG it/step | peak MiB/rank | solver "
+        "| est. wall s per simulated s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s = r["split_us_per_particle_step"]
         lines.append(
-            f"| {r['size']} | {r['fluid_particles']} | {r['ranks']} | {r['us_per_particle_step']:.2f} "
+            f"| {r['size']} | {r['fluid_particles']} | {r['ranks']} | {_flow(r)} "
+            f"| {r['us_per_particle_step']:.2f} "
             f"| {min(r['runs_us_per_particle_step']):.2f}–{max(r['runs_us_per_particle_step']):.2f} "
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} | {s['rest']:.2f} "
             f"| {r['cg_iterations_per_step']:.1f} | {r['peak_memory_mib_per_rank']:.0f} | {r['solver']} "
             f"| {r['est_wall_per_simulated_second_s']:.0f} |")
-    by = {(r["size"], r["ranks"]): r for r in rows}
+    by = {(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows}
 
     def efficiency(one, two):
         """of the fastest runs, and the range over the repeats taken pairwise"""
@@ -146,14 +164,15 @@ def _write(rows, out, petsc):
                                              two["runs_us_per_particle_step"])]
         return f"{best:.0%} (run by run {min(pairs):.0%}–{max(pairs):.0%})"
     eff = []
-    for size in SIZES:
-        if (size, 1) in by and (size, 2) in by:
-            eff.append(f"- {size}: parallel efficiency 1 -> 2 ranks "
-                       f"{efficiency(by[(size, 1)], by[(size, 2)])}")
-    if ("20k", 1) in by and ("40k", 2) in by:
+    for t0 in sorted({key[2] for key in by}):
+        for size in SIZES:
+            if (size, 1, t0) in by and (size, 2, t0) in by:
+                eff.append(f"- {size}, {_flow(by[(size, 1, t0)])}: parallel efficiency 1 -> 2 "
+                           f"ranks {efficiency(by[(size, 1, t0)], by[(size, 2, t0)])}")
+    if ("20k", 1, 0.0) in by and ("40k", 2, 0.0) in by:
         # the same work per rank: wall time per step 20k/1 over 40k/2 (~ us ratio / 2 per particle)
         eff.append("- weak scaling, 20k on 1 rank -> 40k on 2 ranks: efficiency "
-                   f"{efficiency(by[('20k', 1)], by[('40k', 2)])}")
+                   f"{efficiency(by[('20k', 1, 0.0)], by[('40k', 2, 0.0)])}")
     if eff:
         lines += ["", "Scaling (wall time per step):"] + eff
     lines += ["", "Reference: MPS-Basic (C++, Eigen BiCGSTAB + Jacobi, OpenMP) on this kind of machine: "

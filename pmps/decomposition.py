@@ -11,7 +11,7 @@ import numpy as np
 
 
 # Relative cost of a particle kind: dummies are only neighbours (no list, no PPE row).
-KIND_WEIGHT = np.array([1.0, 1.0, 0.2])
+KIND_WEIGHT = np.array([1.0, 0.3, 0.05])
 HISTOGRAM_BINS = 4096
 
 

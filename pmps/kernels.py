@@ -20,10 +20,14 @@ DIM = 2
 
 @njit(cache=True)
 def weight(r, re):
-    """The standard MPS kernel w(r) = re/r - 1 on (0, re], 0 elsewhere."""
-    if r <= 0.0 or r >= re:
+    """The standard MPS kernel w(r) = re/r - 1 on (0, re], 0 elsewhere.
+
+    Written without a branch on r < re (re/r - 1 <= 0 beyond re): whether a neighbour lies
+    inside re is a coin toss once particles leave the lattice, and mispredicted branches made
+    the kernels 2-3 times slower in a developed flow than on the initial lattice."""
+    if r <= 0.0:
         return 0.0
-    return re / r - 1.0
+    return max(re / r - 1.0, 0.0)
 
 
 @njit(cache=True, inline="always")
@@ -113,7 +117,6 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
     """
     n = pos.shape[0]
     with_nd = number_density_out is not None
-    r2nd = re_number_density * re_number_density
     m = centres.shape[0]
     indptr = np.zeros(m + 1, np.int64)
     short_end = np.zeros(m, np.int64)
@@ -141,13 +144,23 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
     start, members = _cell_sort(pos, searchable, origin, inv_cell, ncx, ncy)
     r2max = radius * radius
     r2short = short_radius * short_radius
+    # the candidates' coordinates in cell order: each stencil column (2k+1 consecutive cells)
+    # is one contiguous run of memory
+    n_members = members.shape[0]
+    xs = np.empty(n_members)
+    ys = np.empty(n_members)
+    for q in range(n_members):
+        xs[q] = pos[members[q], 0]
+        ys[q] = pos[members[q], 1]
     # one sweep; each row is written where the previous one ended (short neighbours directly,
     # the others through a row buffer, appended), into an array of `cap` slots a row of which
-    # only the used part is touched; a row that overflows makes the sweep run again wider
+    # only the used part is touched; a row that may overflow makes the sweep run again wider.
+    # Every candidate is stored and the counts advance by the comparisons: no branch on the
+    # distance, whose outcome is random in a disordered flow (2x faster there than branching)
     cap = max_neighbours
     while True:
-        indices = np.empty(m * cap, np.int64)
-        far = np.empty(cap, np.int64)
+        indices = np.empty(m * cap + 1, np.int64)
+        far = np.empty(cap + 1, np.int64)
         f = 0
         overflow = False
         for k in range(m):
@@ -156,34 +169,34 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
             yi = pos[i, 1]
             cx = min(max(int((xi - xmin) * inv_cell), 0), ncx - 1)
             cy = min(max(int((yi - ymin) * inv_cell), 0), ncy - 1)
+            ay0 = max(cy - CELLS_PER_RADIUS, 0)
+            ay1 = min(cy + CELLS_PER_RADIUS + 1, ncy)
             fs = 0
             fl = 0
-            nd = 0.0
             for ax in range(max(cx - CELLS_PER_RADIUS, 0), min(cx + CELLS_PER_RADIUS + 1, ncx)):
-                for ay in range(max(cy - CELLS_PER_RADIUS, 0),
-                                min(cy + CELLS_PER_RADIUS + 1, ncy)):
-                    c = ax * ncy + ay
-                    for q in range(start[c], start[c + 1]):
-                        j = members[q]
-                        if j == i:
-                            continue
-                        dx = pos[j, 0] - xi
-                        dy = pos[j, 1] - yi
-                        r2 = dx * dx + dy * dy
-                        if r2 < r2max:
-                            if fs + fl >= cap:
-                                overflow = True
-                            elif r2 < r2short:
-                                indices[f + fs] = j
-                                fs += 1
-                                if with_nd and r2 < r2nd:
-                                    nd += weight(math.sqrt(r2), re_number_density)
-                            else:
-                                far[fl] = j
-                                fl += 1
+                q0 = start[ax * ncy + ay0]
+                q1 = start[ax * ncy + ay1]
+                if fs + fl + q1 - q0 > cap:
+                    overflow = True
+                    break
+                for q in range(q0, q1):
+                    j = members[q]
+                    dx = xs[q] - xi
+                    dy = ys[q] - yi
+                    r2 = dx * dx + dy * dy
+                    indices[f + fs] = j
+                    far[fl] = j
+                    fs += (r2 < r2short) & (j != i)
+                    fl += (r2 < r2max) & (r2 >= r2short)
             if overflow:
                 break
-            if number_density_out is not None:
+            if with_nd:
+                nd = 0.0
+                for q in range(f, f + fs):
+                    j = indices[q]
+                    dx = pos[j, 0] - xi
+                    dy = pos[j, 1] - yi
+                    nd += weight(math.sqrt(dx * dx + dy * dy), re_number_density)
                 number_density_out[i] = nd
             short_end[k] = f + fs
             for q in range(fl):
@@ -274,13 +287,12 @@ def number_density(pos, centres, start, end, indices, re, out, vel=None, re_div=
         for q in range(start[k], end[k]):
             j = indices[q]
             dx, dy, r2, r = _separation(pos, i, j)
-            if r < re:
-                s += weight(r, re)
-                c += 1
+            # no branch on r < re (see weight): beyond it w = 0
+            s += weight(r, re)
+            c += r < re
             if div_out is not None:
-                if r < re_div and r > 0.0:
-                    d += (((vel[j, 0] - vel[i, 0]) * dx + (vel[j, 1] - vel[i, 1]) * dy)
-                          * weight(r, re_div) / r2)
+                d += (((vel[j, 0] - vel[i, 0]) * dx + (vel[j, 1] - vel[i, 1]) * dy)
+                      * weight(r, re_div) / (r2 if r2 > 0.0 else 1.0))
         out[i] = s
         count[k] = c
         if div_out is not None:
@@ -310,8 +322,7 @@ def viscosity_and_gravity(pos, vel, kind, slip, density, viscosity, centres, sta
                 if kind[j] != FLUID and slip[j]:
                     continue
                 dx, dy, _, r = _separation(pos, i, j)
-                if r >= re:
-                    continue
+                # no test of r < re: w = 0 beyond it (a branch on it is mispredicted)
                 if kind[j] == FLUID:
                     muj = viscosity[j]
                     mu = 2.0 * mui * muj / (mui + muj) if mui + muj > 0.0 else 0.0
