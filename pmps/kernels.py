@@ -254,6 +254,28 @@ def cell_order(pos, active, cell, anchor_x, anchor_y):
 
 
 @njit(cache=True)
+def max_fluid_speed(vel, kind, active):
+    """Largest |u| of the active fluid particles (0 when there are none): the Courant limit."""
+    u2 = 0.0
+    for p in range(vel.shape[0]):
+        if active[p] and kind[p] == FLUID:
+            u2 = max(u2, vel[p, 0] * vel[p, 0] + vel[p, 1] * vel[p, 1])
+    return math.sqrt(u2)
+
+
+@njit(cache=True)
+def deactivate_outside(pos, vel, pressure, active, lower, upper):
+    """Active particles outside [lower, upper] become inactive, at rest and without pressure."""
+    for p in range(pos.shape[0]):
+        if active[p] and (pos[p, 0] < lower[0] or pos[p, 1] < lower[1] or pos[p, 0] > upper[0]
+                          or pos[p, 1] > upper[1]):
+            active[p] = False
+            vel[p, 0] = 0.0
+            vel[p, 1] = 0.0
+            pressure[p] = 0.0
+
+
+@njit(cache=True)
 def max_displacement(pos, ref, centres):
     """Largest |pos - ref| over the centres: tells when the Verlet list's skin is used up."""
     d2 = 0.0

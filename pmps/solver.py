@@ -207,9 +207,7 @@ class Simulation:
     # ------------------------------------------------------------------ the time step
     def time_step_size(self):
         o = self.owned
-        fl = (o["kind"] == FLUID) & o["active"]
-        umax = float(np.sqrt((o["velocity"][fl] ** 2).sum(axis=1).max())) if fl.any() else 0.0
-        umax = self.decomp.max(umax)
+        umax = self.decomp.max(K.max_fluid_speed(o["velocity"], o["kind"], o["active"]))
         dt = self.dt_max
         if umax > 0.0:
             dt = min(dt, self.courant * self.l0 / umax)
@@ -473,12 +471,8 @@ class Simulation:
     def leave_domain(self):
         """A fluid particle outside the domain is deactivated: frozen, out of every sum."""
         o = self.owned
-        p = o["position"]
-        out = o["active"] & ((p < self.lower) | (p > self.upper)).any(axis=1)
-        if out.any():
-            o["active"][out] = False
-            o["velocity"][out] = 0.0
-            o["pressure"][out] = 0.0
+        K.deactivate_outside(o["position"], o["velocity"], o["pressure"], o["active"],
+                             self.lower, self.upper)
 
 
 def surface_tension_setup(case, fluid_names, l0, re_over_l0, r0_over_l0=1.0):
