@@ -156,3 +156,40 @@ def test_neighbour_list_short_part_first_and_complete():
         row = ix[ip[k]:ip[k + 1]]
         assert set(row) == set(np.flatnonzero((d < long_r) & (d > 0)))
         assert set(ix[ip[k]:se[k]]) == set(np.flatnonzero((d < short_r) & (d > 0)))
+
+
+def test_neighbour_list_rows_wider_than_the_capacity():
+    """A row that may not fit the slots of a row makes the sweep run again wider: the list is the
+    same whatever capacity it starts from."""
+    rng = np.random.default_rng(8)
+    pos = rng.uniform(0, 0.3, (800, 2))
+    c = np.arange(800, dtype=np.int64)
+    wide = K.neighbour_list(pos, np.ones(800, np.bool_), c, 0.037, 0.027, 256)
+    narrow = K.neighbour_list(pos, np.ones(800, np.bool_), c, 0.037, 0.027, 4)
+    assert all(np.array_equal(a, b) for a, b in zip(wide, narrow))
+
+
+def test_number_density_count_and_divergence_against_direct_sums():
+    """On scattered particles (a coincident pair among them: w(0) = 0, no NaN) the fused kernel
+    gives n_i = sum w, the count within re and div u = d/n0 sum (u_ij . r_ij) w / r^2."""
+    rng = np.random.default_rng(9)
+    pos = rng.uniform(0, 0.2, (400, 2))
+    pos[1] = pos[0]
+    vel = rng.normal(size=(400, 2))
+    re, l0 = 0.021, 0.01
+    c = np.arange(400, dtype=np.int64)
+    ip, ix, se = K.neighbour_list(pos, np.ones(400, np.bool_), c, re + 0.005, re + 0.005)
+    n = np.zeros(400)
+    div = np.zeros(400)
+    count = K.number_density(pos, c, ip[:-1], se, ix, re, n, vel, re, 2 / 6.5, div)
+    for i in range(400):
+        d = pos - pos[i]
+        r = np.hypot(*d.T)
+        near = (r < re) & (np.arange(400) != i)
+        w = np.where(r[near] > 0, re / np.where(r[near] > 0, r[near], 1) - 1, 0.0)
+        assert n[i] == pytest.approx(w.sum(), rel=1e-12, abs=1e-12)
+        assert count[i] == near.sum()
+        r2 = np.where(r[near] > 0, r[near] ** 2, 1.0)
+        dv = ((vel[near] - vel[i]) * d[near]).sum(axis=1) * w / r2
+        assert div[i] == pytest.approx(2 / 6.5 * dv.sum(), rel=1e-10, abs=1e-10)
+    assert np.isfinite(div).all() and np.isfinite(n).all()
