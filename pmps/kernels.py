@@ -104,7 +104,8 @@ def _cell_sort(pos, searchable, origin, inv_cell, ncx, ncy):
 
 @njit(cache=True)
 def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbours=64,
-                   anchor_x=0.0, anchor_y=0.0, re_number_density=0.0, number_density_out=None):
+                   anchor_x=0.0, anchor_y=0.0, re_number_density=0.0, number_density_out=None,
+                   kind=None):
     """CSR list of all searchable j != i within `radius` of each centre i.
 
     Each row holds first the neighbours within `short_radius`, then the others, so operators with
@@ -114,6 +115,10 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
     centres: (m,) indices into pos. Returns indptr (m+1,), indices (nnz,) into pos, short_end (m,).
     With number_density_out, the number density of each centre over re_number_density (<= the
     short radius) is written there on the way, summed in the order `number_density` sums.
+    With kind, a solid centre with no fluid particle in the cells searched (a dry wall: no fluid
+    within the radius, nor within reach of any operator before the list is rebuilt) gets an empty
+    row and number density 0: it takes part in nothing (p = 0), and in the dam break most of the
+    tall walls are dry (a fifth of the centres at 1k particles).
     """
     n = pos.shape[0]
     with_nd = number_density_out is not None
@@ -152,6 +157,13 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
     for q in range(n_members):
         xs[q] = pos[members[q], 0]
         ys[q] = pos[members[q], 1]
+    # fluid among the candidates before each one, in cell order: the fluid of a stencil column
+    # is a difference of two entries
+    skip_dry = kind is not None
+    fluid_before = np.zeros(n_members + 1 if skip_dry else 1, np.int64)
+    if skip_dry:
+        for q in range(n_members):
+            fluid_before[q + 1] = fluid_before[q] + (kind[members[q]] == FLUID)
     # one sweep; each row is written where the previous one ended (short neighbours directly,
     # the others through a row buffer, appended), into an array of `cap` slots a row of which
     # only the used part is touched; a row that may overflow makes the sweep run again wider.
@@ -171,9 +183,22 @@ def neighbour_list(pos, searchable, centres, radius, short_radius, max_neighbour
             cy = min(max(int((yi - ymin) * inv_cell), 0), ncy - 1)
             ay0 = max(cy - CELLS_PER_RADIUS, 0)
             ay1 = min(cy + CELLS_PER_RADIUS + 1, ncy)
+            ax0 = max(cx - CELLS_PER_RADIUS, 0)
+            ax1 = min(cx + CELLS_PER_RADIUS + 1, ncx)
             fs = 0
             fl = 0
-            for ax in range(max(cx - CELLS_PER_RADIUS, 0), min(cx + CELLS_PER_RADIUS + 1, ncx)):
+            if skip_dry and kind[i] != FLUID:
+                wet = 0
+                for ax in range(ax0, ax1):
+                    wet += (fluid_before[start[ax * ncy + ay1]]
+                            - fluid_before[start[ax * ncy + ay0]])
+                if wet == 0:
+                    if with_nd:
+                        number_density_out[i] = 0.0
+                    short_end[k] = f
+                    indptr[k + 1] = f
+                    continue
+            for ax in range(ax0, ax1):
                 q0 = start[ax * ncy + ay0]
                 q1 = start[ax * ncy + ay1]
                 if fs + fl + q1 - q0 > cap:

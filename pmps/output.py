@@ -60,7 +60,8 @@ FIELD_SPECS = {
     "position": ((2,), np.float64, "m", "particle position x, y"),
     "velocity": ((2,), np.float64, "m/s", "particle velocity u, v"),
     "pressure": ((), np.float64, "Pa", "pressure (0 on the free surface)"),
-    "number_density": ((), np.float64, "1", "particle number density n_i (sum of weights)"),
+    "number_density": ((), np.float64, "1", "particle number density n_i (sum of weights; 0 for "
+                       "dummies and for solids with no fluid within the neighbour-list radius)"),
     "active": ((), np.bool_, "1", "particle is in the domain (false once it has left)"),
     "free_surface": ((), np.bool_, "1", "particle was a free-surface (p = 0) particle"),
 }

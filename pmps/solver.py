@@ -189,7 +189,8 @@ class Simulation:
         self.list_number_density = np.zeros(self.n_local)
         indptr, self.indices, self.short_end = K.neighbour_list(
             L["position"], L["searchable"], self.centres, self.list_radius, self.short_radius,
-            self.row_capacity, self.lower[0], self.lower[1], self.re_nd, self.list_number_density)
+            self.row_capacity, self.lower[0], self.lower[1], self.re_nd, self.list_number_density,
+            L["kind"])
         self.start, self.end = indptr[:-1], indptr[1:]
         self.list_position = L["position"].copy()
 

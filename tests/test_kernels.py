@@ -97,3 +97,33 @@ def test_rebuilding_the_list_mid_step_changes_nothing():
     (x0, p0), (x1, p1) = runs
     assert np.abs(x1 - x0).max() < 1e-9 * np.abs(x0).max()
     assert np.abs(p1 - p0).max() < 1e-7 * np.abs(p0).max()
+
+
+def test_dry_walls_get_empty_rows_wet_walls_their_full_row():
+    """With the kinds given, a solid centre with no fluid in reach has an empty row (and n = 0);
+    solids within reach of fluid and all fluid rows are those of the list without kinds."""
+    l0 = 0.01
+    i, j = np.meshgrid(np.arange(40), np.arange(6), indexing="ij")
+    pos = np.stack([i.ravel() * l0, j.ravel() * l0], axis=1)
+    kind = np.where(pos[:, 1] < 2.5 * l0, WALL, FLUID).astype(np.int8)
+    kind[(pos[:, 1] > 2.5 * l0) & (pos[:, 0] > 10.5 * l0)] = DUMMY  # fluid only over x <= 10 l0
+    kind[(pos[:, 1] < 0.5 * l0)] = DUMMY
+    centres = np.flatnonzero(kind != DUMMY).astype(np.int64)
+    searchable = np.ones(len(pos), np.bool_)
+    radius = 3.6 * l0
+    n_all, n_dry = np.zeros(len(pos)), np.zeros(len(pos))
+    full = K.neighbour_list(pos, searchable, centres, radius, 2.6 * l0, 64, 0.0, 0.0, 2.1 * l0,
+                            n_all)
+    dry = K.neighbour_list(pos, searchable, centres, radius, 2.6 * l0, 64, 0.0, 0.0, 2.1 * l0,
+                           n_dry, kind)
+    fluid = pos[kind == FLUID]
+    for k, c in enumerate(centres):
+        reach = np.hypot(*(fluid - pos[c]).T).min()
+        row_full = full[1][full[0][k]:full[0][k + 1]]
+        row_dry = dry[1][dry[0][k]:dry[0][k + 1]]
+        if kind[c] == WALL and reach > 2 * radius:       # beyond any cell searched
+            assert row_dry.size == 0 and n_dry[c] == 0.0
+        elif kind[c] == FLUID or reach < radius:
+            assert np.array_equal(row_dry, row_full) and n_dry[c] == n_all[c]
+    assert (kind[centres] == WALL).sum() > 40 and sum(
+        dry[0][k] == dry[0][k + 1] for k in range(len(centres))) > 20
