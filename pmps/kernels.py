@@ -680,37 +680,16 @@ def _csr_trim(out, fill):
 
 @njit(cache=True)
 def split_diagonal_block(rp, cols, vals, lo, hi):
-    """CSR rows with global columns -> the "diagonal" block (columns lo <= c < hi, renumbered
-    from 0) and the "off-diagonal" rest (global columns), each row still sorted: the two parts
-    PETSc's MPIAIJ stores, so it takes them without a copy or a row-by-row insertion."""
+    """CSR rows with global columns (sorted) -> the layout ppe_matrix writes directly: the
+    "diagonal" block (columns lo <= c < hi, renumbered from 0) and the "off-diagonal" rest
+    (global columns), the two parts PETSc's MPIAIJ stores."""
     n = rp.shape[0] - 1
-    rp_d = np.zeros(n + 1, np.int64)
-    rp_o = np.zeros(n + 1, np.int64)
+    out = _csr_pair(n, cols.shape[0], cols)
+    fill = np.zeros(2, np.int64)
     for r in range(n):
-        k = 0
-        for q in range(rp[r], rp[r + 1]):
-            if lo <= cols[q] < hi:
-                k += 1
-        rp_d[r + 1] = rp_d[r] + k
-        rp_o[r + 1] = rp_o[r] + (rp[r + 1] - rp[r] - k)
-    cols_d = np.empty(rp_d[n], np.int64)
-    vals_d = np.empty(rp_d[n], np.float64)
-    cols_o = np.empty(rp_o[n], np.int64)
-    vals_o = np.empty(rp_o[n], np.float64)
-    for r in range(n):
-        a = rp_d[r]
-        b = rp_o[r]
-        for q in range(rp[r], rp[r + 1]):
-            c = cols[q]
-            if lo <= c < hi:
-                cols_d[a] = c - lo
-                vals_d[a] = vals[q]
-                a += 1
-            else:
-                cols_o[b] = c
-                vals_o[b] = vals[q]
-                b += 1
-    return rp_d, cols_d, vals_d, rp_o, cols_o, vals_o
+        f = rp[r + 1] - rp[r]
+        _append_row(out, fill, r, cols[rp[r]:rp[r + 1]], vals[rp[r]:rp[r + 1]], f, lo, hi)
+    return _csr_trim(out, fill)
 
 
 # --------------------------------------------------------------------------------------------
