@@ -10,7 +10,9 @@ slab is narrower than the ghost layer or empty.
 import numpy as np
 
 
-# Relative cost of a particle kind: dummies are only neighbours (no list, no PPE row).
+# Relative cost of a particle kind. A fluid particle is the centre of six neighbour passes
+# (list, n*, viscosity, two collision passes, PPE, gradient), a wall of two or three (list, n*,
+# the PPE where wet); dummies are only neighbours (no list row, no PPE row).
 KIND_WEIGHT = np.array([1.0, 0.3, 0.05])
 HISTOGRAM_BINS = 4096
 
