@@ -10,7 +10,7 @@ slab is narrower than the ghost layer or empty.
 import numpy as np
 
 
-# Relative cost of a particle kind. A fluid particle is the centre of six neighbour passes
+# Relative cost of a particle kind. A fluid particle is the centre of seven neighbour passes
 # (list, n*, viscosity, two collision passes, PPE, gradient), a wall of two or three (list, n*,
 # the PPE where wet); dummies are only neighbours (no list row, no PPE row).
 KIND_WEIGHT = np.array([1.0, 0.3, 0.05])
