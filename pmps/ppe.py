@@ -64,8 +64,8 @@ class PressureSolver:
         """Solve A p = rhs for this rank's rows; returns p for those rows.
 
         matrix, preconditioner: this rank's rows of A and of the matrix the PC is built on (None:
-        A itself), as kernels.ppe_matrix gives them or as (row pointer, global columns, values). Raises SolverError when the KSP does
-        not converge (the caller reports step and time).
+        A itself), as kernels.ppe_matrix gives them or as (row pointer, global columns, values).
+        Raises SolverError when the KSP does not converge (the caller reports step and time).
         """
         m = len(rhs)
         # only rows with global columns still to be split need their offset

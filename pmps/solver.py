@@ -407,8 +407,7 @@ class Simulation:
         a_csr, pc_csr = K.ppe_matrix(L["position"], L["kind"], L["density"], unknown, c,
                                       self.start, self.short_end, self.end, self.indices,
                                       self.re_lap, scale * shift, rows_local, pc_radius, offset,
-                                      offset + n_rows if self.decomp.size > 1 else -1,
-                                      self.pressure_solver.index_like)
+                                      offset + n_rows, self.pressure_solver.index_like)
         source = self.source_term(dt, n_now, n_star, div)
         p_old = L["pressure"][c[unknown_centre]]
         rhs = -scale * (source[unknown_centre] - shift * p_old)

@@ -37,7 +37,7 @@ def assemble(pos, dirichlet, re_over_l0=3.1, l0=0.01, density=None, shift=0.0, p
     row_of_centre = unknown.copy()
     (rp, cols, vals, _, off, _), (rp_pc, cols_pc, vals_pc, _, off_pc, _) = K.ppe_matrix(
         pos, kind, density, unknown, centres, indptr[:-1], short_end, indptr[1:], indices, re,
-        shift, row_of_centre, pc_radius * l0, 0, -1, np.empty(0, np.int32))
+        shift, row_of_centre, pc_radius * l0, 0, int(free.sum()), np.empty(0, np.int32))
     assert len(off) == len(off_pc) == 0 and cols.dtype == np.int32  # one rank: all diagonal block
     m = int(free.sum())
     A = dense(rp, cols, vals, m)
