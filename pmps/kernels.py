@@ -563,15 +563,12 @@ def ppe_matrix(pos, kind, density, unknown, centres, start, short_end, end, indi
     incomplete factorisation is several times cheaper to build and apply (CG still solves A).
     pc_radius <= 0: no P (its arrays are empty).
 
-    This rank's rows are the global rows [first_row, end_row) (end_row < 0: every column is
-    local). Each matrix comes split as MPIAIJ keeps it, so PETSc takes the arrays as they are:
+    This rank's rows are the global rows [first_row, end_row). Each matrix comes split as MPIAIJ keeps it, so PETSc takes the arrays as they are:
     (indptr, columns - first_row, values) of the columns in that range (the "diagonal block";
     on one rank the whole matrix), then (indptr, global columns, values) of the others. Index
     arrays have the dtype of index_like (PETSc's integer). Returns (A's six arrays, P's six).
     """
     m = centres.shape[0]
-    if end_row < 0:
-        end_row = np.iinfo(np.int64).max
     nrows = 0
     bound = 0
     longest = 1
@@ -841,14 +838,12 @@ def surface_curvature(pos, kind, sigma, centres, start, end, indices, re, l0, n_
         i = centres[k]
         curvature[i] = 0.0
         row[i] = 0.0
-        if kind[i] != 0 or sigma[i] == 0.0:
+        if kind[i] != FLUID or sigma[i] == 0.0:
             continue
         s = 0.0
         for q in range(start[k], end[k]):
             j = indices[q]
-            r = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
-            if 0.0 < r < re:
-                s += re / r - 1.0
+            s += weight(math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]), re)
         if s > 0.5 * (n_flat + n_full):
             continue
         row[i] = 1.0
@@ -874,7 +869,7 @@ def interface_curvature(pos, kind, fluid, pair_sigma, centres, start, end, indic
         i = centres[k]
         curvature[i] = 0.0
         row[i] = 0.0
-        if kind[i] != 0:
+        if kind[i] != FLUID:
             continue
         fi = fluid[i]
         s_own = 0.0
@@ -882,10 +877,9 @@ def interface_curvature(pos, kind, fluid, pair_sigma, centres, start, end, indic
         s_sigma = 0.0
         for q in range(start[k], end[k]):
             j = indices[q]
-            r = math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1])
-            if 0.0 < r < re:
-                w = re / r - 1.0
-                if kind[j] != 0 or fluid[j] == fi:
+            w = weight(math.hypot(pos[j, 0] - pos[i, 0], pos[j, 1] - pos[i, 1]), re)
+            if w > 0.0:
+                if kind[j] != FLUID or fluid[j] == fi:
                     s_own += w
                 else:
                     s_other += w
