@@ -54,11 +54,12 @@ def main(argv=None):
         # raised alike on every rank (the case is read by all, solves are collective):
         # one message, every rank exits with the same code
         if _rank() == 0:
-            print(f"pmps: error: {e}", file=sys.stderr, flush=True)
+            print(f"pmps: {e.label}: {e}", file=sys.stderr, flush=True)
         return e.exit_code
     except KeyboardInterrupt:
         if _rank() == 0:
-            print("pmps: interrupted; frames written so far are kept", file=sys.stderr)
+            print("pmps: interrupted; frames written so far are kept (pmps run --restart FILE "
+                  "continues from the last)", file=sys.stderr)
         return 130
 
 
@@ -109,8 +110,13 @@ def _run_parser():
         prog="pmps run", description="Run an MPS case. PETSc options (one dash, e.g. -pc_type hypre "
         "-ksp_rtol 1e-10 -ksp_monitor -log_view) are passed to PETSc; the case's [solver] options "
         "come first, the command line overrides them.")
-    p.add_argument("case", help="case file (TOML)")
-    p.add_argument("--out", help="output HDF5 file (default: [output] file, else results/CASE.h5)")
+    p.add_argument("case", nargs="?", help="case file (TOML); with --restart, default: the case "
+                   "stored in the file")
+    p.add_argument("--out", help="output HDF5 file (default: [output] file, else results/CASE.h5; "
+                   "with --restart, the file restarted from, which the new frames extend)")
+    p.add_argument("--restart", metavar="FILE.h5",
+                   help="continue the run in FILE.h5 from its last complete frame (on any number "
+                   "of ranks); --end-time runs it past its end")
     p.add_argument("--end-time", type=float, help="end time [s] (overrides [time] end)")
     p.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                    help="override a case key, e.g. --set particles.spacing=0.005")
@@ -123,22 +129,40 @@ def _run_parser():
 
 def cmd_run(argv):
     ours, petsc = split_petsc_options(argv)
-    args = _run_parser().parse_args(ours)
-    from .case import load_case
-    case = load_case(args.case, args.set)
+    parser = _run_parser()
+    args = parser.parse_args(ours)
+    if args.case is None and args.restart is None:
+        parser.error("the following arguments are required: case (or --restart FILE)")
+    if args.case is None:
+        from .restart import restart_case
+        case = restart_case(args.restart, args.set)
+    else:
+        from .case import load_case
+        case = load_case(args.case, args.set)
+    end = float(case.data["time"]["end"] if args.end_time is None else args.end_time)
+    if args.restart is not None:
+        from .restart import check_restart, last_frame_time
+        check_restart(args.restart, case)   # before PETSc: a bad file is one line, nothing else
+        t = last_frame_time(args.restart)
+        if t is not None and t >= end * (1 - 1e-12):
+            if _rank() == 0:
+                print(f"pmps: {args.restart} already reaches t = {t:.6g} s (end {end:g} s); "
+                      "nothing to do (--end-time continues it further)", flush=True)
+            return 0
     from .petsc import init
     solver_opts = case.data["solver"]["options"].split()
     init(solver_opts + petsc + ["-options_left"] * ("-options_left" not in " ".join(petsc)))
     from mpi4py import MPI
     from petsc4py import PETSc
     comm = MPI.COMM_WORLD
-    out = args.out or case.data["output"].get("file") or os.path.join("results", case.name + ".h5")
+    out = (args.out or (args.restart if args.restart else None) or case.data["output"].get("file")
+           or os.path.join("results", case.name + ".h5"))
     opts = PETSc.Options().getAll()
     options_text = " ".join(f"-{k} {v}".strip() for k, v in sorted(opts.items()))
     from .run import run_case
     run_case(case, comm, out, petsc_options=options_text, end_time=args.end_time,
              progress=not args.quiet, progress_interval=args.progress_interval,
-             max_steps=args.max_steps)
+             max_steps=args.max_steps, restart=args.restart)
     return 0
 
 

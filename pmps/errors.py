@@ -5,6 +5,7 @@ class PmpsError(Exception):
     """A problem with the user's input or environment; printed without a traceback."""
 
     exit_code = 2
+    label = "error"     # the word after "pmps:" in the one line printed
 
 
 class CaseError(PmpsError):
@@ -20,3 +21,11 @@ class SolverError(PmpsError):
     """The pressure solve failed; the frames written so far are kept."""
 
     exit_code = 3
+
+
+class Terminated(PmpsError):
+    """The run stopped on SIGTERM (a batch system's notice before it kills a job) after writing
+    a frame of its current state; `pmps run --restart` continues it."""
+
+    exit_code = 128 + 15
+    label = "stopped"

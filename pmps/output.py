@@ -8,6 +8,8 @@ File layout (the contract other tools read; see issues 2 and 4)::
     /particles/id           (N,)      int64   0 ... N-1
     /particles/kind         (N,)      int8    0 fluid, 1 wall, 2 dummy
     /particles/fluid        (N,)      int16   index into fluid_names, -1 for solids
+    /particles/slip         (N,)      int8    1 for a solid particle of a slip wall
+    /particles/piston       (N,)      int16   index of the case's piston it belongs to, -1 if none
     /frames/time            (F,)      float64 [s]
     /frames/step            (F,)      int64   time-step number
     /frames/position        (F, N, 2) float64 [m]
@@ -70,7 +72,13 @@ STATIC_SPECS = {
     "id": (np.int64, "1", "global particle id; row i is particle i"),
     "kind": (np.int8, "1", "particle kind: 0 fluid, 1 wall, 2 dummy"),
     "fluid": (np.int16, "1", "index into the root attribute fluid_names, -1 for solids"),
+    "slip": (np.int8, "1", "1 for a solid particle of a wall with condition slip, else 0"),
+    "piston": (np.int16, "1", "index of the case's [[piston]] the particle belongs to, -1 if none"),
 }
+# the constants shown in ParaView (slip and piston are for restarts)
+XDMF_STATIC = ("id", "kind", "fluid")
+# what a restart reads of a frame: the whole state of a run between two steps
+RESTART_FIELDS = ("position", "velocity", "pressure", "active")
 
 _CHUNK_BYTES = 1 << 20  # target size of one chunk of a per-particle dataset
 
@@ -226,13 +234,16 @@ class FrameWriter:
     All methods are collective over ``comm``.
     """
 
-    def __init__(self, path, comm, n_particles, attrs, fields=DEFAULT_FIELDS):
+    def __init__(self, path, comm, n_particles, attrs, fields=DEFAULT_FIELDS, append=False):
         """Collective. Creates the file (and its parent directory, on rank 0 before a barrier).
 
         comm: an mpi4py communicator (may be size 1; then the file is opened without the mpio
         driver, so a serial h5py suffices) or None for a serial writer. attrs: root attributes
         (pmps_version, dimension, l0, case, petsc_options, fluid_names, ...); numbers, strings,
         lists of numbers or strings; dicts are stored as JSON text. Rank 0's attrs are used.
+        append=True (a restart): the file exists and further frames follow its complete ones;
+        an unfinished frame after them is dropped, `attrs` are added to the root attributes
+        (the original ones stay unless named), and the file's own fields are written.
         """
         h5py = _h5py()
         self.comm = _SerialComm() if comm is None else comm
@@ -248,18 +259,27 @@ class FrameWriter:
             raise PmpsError(
                 "HDF5 output on several ranks needs an MPI-enabled h5py (Debian's python3-h5py-mpi "
                 "picks it under mpiexec or with H5PY_ALWAYS_USE_MPI=1)")
-        if self.comm.rank == 0:
+        if self.comm.rank == 0 and not append:
             self.path.parent.mkdir(parents=True, exist_ok=True)
         self.comm.Barrier()
+        mode = "r+" if append else "w"
         if self.parallel:
-            self.file = h5py.File(self.path, "w", driver="mpio", comm=self.comm)
+            self.file = h5py.File(self.path, mode, driver="mpio", comm=self.comm)
             from h5py import h5fd, h5p
             self._dxpl = h5p.create(h5p.DATASET_XFER)
             self._dxpl.set_dxpl_mpio(h5fd.MPIO_COLLECTIVE)
         else:
-            self.file = h5py.File(self.path, "w")
+            self.file = h5py.File(self.path, mode)
             self._dxpl = None
         attrs = self.comm.bcast(dict(attrs), root=0)
+        if append:
+            self._open_frames(attrs)
+        else:
+            self._create(attrs)
+        self.file.flush()
+        self.xdmf_path = self.path.with_suffix(".xmf")
+
+    def _create(self, attrs):
         attrs.setdefault("format", FORMAT)
         attrs.setdefault("format_version", FORMAT_VERSION)
         attrs.setdefault("n_particles", self.n)
@@ -300,8 +320,27 @@ class FrameWriter:
         self._write(self._static["id"], (), start, np.arange(start, stop, dtype=np.int64))
         self.n_frames = 0
         self._times = []
-        self.file.flush()
-        self.xdmf_path = self.path.with_suffix(".xmf")
+
+    def _open_frames(self, attrs):
+        f = self.file
+        n = int(f.attrs.get("n_particles", -1))
+        present = tuple(k for k in f["frames"] if k not in ("time", "step"))
+        if n != self.n or set(present) != set(self.fields):
+            raise ValueError(f"{self.path}: cannot append {self.n} particles with fields "
+                             f"{list(self.fields)} to a file of {n} with {list(present)}")
+        for key, value in attrs.items():
+            f.attrs[key] = _attr_value(value)
+        self.attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}
+        self._static = {name: f["particles/" + name] for name in STATIC_SPECS}
+        g = f["frames"]
+        self._time, self._step = g["time"], g["step"]
+        self._frames = {name: g[name] for name in self.fields}
+        # the complete frames are len(/frames/time); a frame cut short by a kill is dropped
+        self.n_frames = k = len(self._time)
+        for ds in [self._step] + list(self._frames.values()):
+            if ds.shape[0] != k:
+                ds.resize(k, axis=0)
+        self._times = [float(t) for t in self._time[()]]
 
     # -- low-level writes -------------------------------------------------------------------
     def _write(self, ds, lead, start, block):
@@ -342,17 +381,20 @@ class FrameWriter:
         _collective_errors(self.comm, err)
 
     # -- public API -------------------------------------------------------------------------
-    def write_static(self, ids, kind, fluid):
+    def write_static(self, ids, kind, fluid, slip=None, piston=None):
         """Collective. ids (m,) int64 global ids of the particles this rank owns (any order, any
-        m including 0); kind (m,) int8; fluid (m,) int16. Writes /particles/kind and
-        /particles/fluid in id order (/particles/id = 0..N-1 is written on creation)."""
-        self._check_rows(ids, {"kind": (kind, ()), "fluid": (fluid, ())})
+        m including 0); kind (m,) int8; fluid (m,) int16; slip (m,) bool (default none);
+        piston (m,) int16 (default -1). Writes /particles/kind, fluid, slip and piston in id
+        order (/particles/id = 0..N-1 is written on creation)."""
+        m = np.shape(ids)[0] if np.ndim(ids) == 1 else 0
+        values = {"kind": kind, "fluid": fluid,
+                  "slip": np.zeros(m, np.int8) if slip is None else slip,
+                  "piston": np.full(m, -1, np.int16) if piston is None else piston}
+        self._check_rows(ids, {name: (v, ()) for name, v in values.items()})
         plan = _Plan(self.comm, self.n, ids)
-        ids = np.asarray(ids, dtype=np.int64)
-        self._write(self._static["kind"], (), plan.start,
-                    plan.block(np.asarray(kind, dtype=np.int8)))
-        self._write(self._static["fluid"], (), plan.start,
-                    plan.block(np.asarray(fluid, dtype=np.int16)))
+        for name, v in values.items():
+            ds = self._static[name]
+            self._write(ds, (), plan.start, plan.block(np.asarray(v, dtype=ds.dtype)))
         self.file.flush()
 
     def write_frame(self, time, step, ids, fields):
@@ -455,7 +497,8 @@ def xdmf_text(h5name, n, times, fields=DEFAULT_FIELDS):
             atype = "Vector" if rowshape else "Scalar"
             lines.append(f'    <Attribute Name="{name}" AttributeType="{atype}" Center="Node">'
                          f'{slab("/frames/" + name, k, rowshape, FIELD_SPECS[name][1])}</Attribute>')
-        for name, (dtype, _, _) in STATIC_SPECS.items():
+        for name in XDMF_STATIC:
+            dtype = STATIC_SPECS[name][0]
             lines.append(f'    <Attribute Name="{name}" AttributeType="Scalar" Center="Node">'
                          f'{heavy("/particles/" + name, (n,), dtype)}</Attribute>')
         lines.append('   </Grid>')
@@ -516,3 +559,44 @@ def read_frames(path, frames=None, fields=None):
             setattr(out, name, arr)
         out.units = {name: _decode_attr(g[name].attrs.get("units", "")) for name in g}
         return out
+
+
+def read_frame_block(path, comm, fields, frame=-1):
+    """Collective. This rank's block of ids, [N r // P, N (r+1) // P), of one complete frame
+    (default the last) of a pmps output file: no rank reads more than its share.
+
+    Returns a SimpleNamespace: attrs, n (particles), n_frames, frame (its index), time, step,
+    start, stop, the per-particle constants of STATIC_SPECS present in the file, and one array
+    per name in fields. Raises ValueError (on every rank alike) if the file is not a pmps output
+    file, has no complete frame or lacks a field.
+    """
+    h5py = _h5py()
+    comm = _SerialComm() if comm is None else comm
+    kw = {"driver": "mpio", "comm": comm} if comm.size > 1 and h5py.get_config().mpi else {}
+    with h5py.File(path, "r", **kw) as f:
+        if "frames/time" not in f or "particles/id" not in f:
+            raise ValueError("not a pmps output file (no /frames/time or /particles/id)")
+        g = f["frames"]
+        F = len(g["time"])
+        absent = [name for name in fields if name not in g]
+        if absent:
+            raise ValueError(f"it has no /frames/{absent[0]} (the output fields were "
+                             f"{[k for k in g if k not in ('time', 'step')]})")
+        if F == 0:
+            raise ValueError("it holds no complete frame")
+        k = frame + F if frame < 0 else frame
+        if not 0 <= k < F:
+            raise ValueError(f"no frame {frame} (it has {F} complete frames)")
+        out = types.SimpleNamespace()
+        out.attrs = {key: _decode_attr(v) for key, v in f.attrs.items()}
+        out.n = n = len(f["particles/id"])
+        out.n_frames, out.frame = F, k
+        out.time, out.step = float(g["time"][k]), int(g["step"][k])
+        out.start, out.stop = n * comm.rank // comm.size, n * (comm.rank + 1) // comm.size
+        sl = slice(out.start, out.stop)
+        for name in STATIC_SPECS:
+            if name in f["particles"]:
+                setattr(out, name, f["particles/" + name][sl])
+        for name in fields:
+            setattr(out, name, g[name][k, sl])
+    return out

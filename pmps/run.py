@@ -1,6 +1,10 @@
 """Run a case: the time loop, frames to HDF5, a progress line on rank 0."""
 import json
+import math
+import os
+import signal
 import sys
+import threading
 import time as _time
 
 import numpy as np
@@ -11,9 +15,11 @@ from .petsc import log_event, log_stage
 
 
 def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=True,
-             progress_interval=2.0, max_steps=None):
+             progress_interval=2.0, max_steps=None, restart=None):
     """Advance the case to its end time on `comm`, writing a frame every output interval.
 
+    restart: an output file of this case; the run continues from its last complete frame and,
+    when out_path is that file, appends to it (else out_path starts with that frame).
     Returns the Simulation (its state is the final one). When a pressure solve fails the file is
     closed with every frame written so far (each is flushed as it is written) and the error is
     raised again for the command line to report.
@@ -22,8 +28,13 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
     from .output import FrameWriter
     from .solver import Simulation
 
-    # every rank builds only its slab of the initial particles, from its window of the lattice
-    sim = Simulation(case, build_local_particles(case, comm), comm)
+    if restart is None:
+        # every rank builds only its slab of the initial particles, from its window of the lattice
+        sim = Simulation(case, build_local_particles(case, comm), comm)
+    else:
+        from .restart import load_restart
+        particles, state = load_restart(restart, comm, case)
+        sim = Simulation(case, particles, comm, restart=state)
     d = case.data
     end = float(d["time"]["end"] if end_time is None else end_time)
     interval = float(d["output"]["interval"])
@@ -36,9 +47,28 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
         "units": json.dumps({"l0": "m", "lambda0": "m^2", "re_number_density": "m",
                              "re_gradient": "m", "re_laplacian": "m", "time": "s"}),
     }
-    writer = FrameWriter(out_path, comm, sim.n_total, attrs, fields=fields)
-    o = sim.owned
-    writer.write_static(o["gid"], o["kind"], o["fluid"])
+    append = False
+    if restart is not None:
+        from .restart import previous_restarts, restart_record
+        append = os.path.realpath(out_path) == os.path.realpath(restart)
+        record = restart_record(restart, state, case, petsc_options, comm.size, __version__)
+        restarts = json.dumps((previous_restarts(restart) if append else []) + [record])
+        if append:
+            # the file keeps its first run's attributes and fields; the continuation is recorded
+            from .restart import stored_fields
+            attrs = {"restarts": restarts}
+            fields = stored_fields(restart)
+        else:
+            attrs["restarts"] = restarts
+    if restart is not None and sim.time >= end * (1 - 1e-12):
+        if progress and comm.rank == 0:
+            print(f"pmps: {restart} already reaches t = {sim.time:.6g} s (end {end:g} s); "
+                  "nothing to do (--end-time continues it further)", flush=True)
+        return sim
+    writer = FrameWriter(out_path, comm, sim.n_total, attrs, fields=fields, append=append)
+    if not append:
+        o = sim.owned
+        writer.write_static(o["gid"], o["kind"], o["fluid"], o["slip"], o["piston"])
 
     output_event = log_event("MPSOutput")
 
@@ -48,47 +78,88 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
         writer.write_frame(sim.time, sim.step_count, o["gid"], {f: o[f] for f in fields})
         output_event.end()
 
-    frame()
+    if not append:
+        frame()
     # -log_view: the time loop in a stage of its own, the set-up in the main stage
     stage = log_stage("MPS time steps")
     stage.push()
     rank0 = comm.rank == 0
     wall0 = _time.perf_counter()
     last_print = wall0
-    k = 1
+    # the next output time: frames lie on multiples of the interval (a restart starts at one)
+    k = int(math.floor(sim.time / interval * (1 + 1e-9) + 1e-9)) + 1
+    termination = _Termination(comm)
+    stopped = False
     try:
         while sim.time < end * (1 - 1e-12):
             target = min(k * interval, end)
             while sim.time < target * (1 - 1e-12) - 1e-15:
                 sim.advance(target)
-                if max_steps is not None and sim.step_count >= max_steps:
+                if max_steps is not None and sim.step_count - sim.start_step >= max_steps:
+                    break
+                stopped = termination.requested()
+                if stopped:
                     break
                 now = _time.perf_counter()
                 if progress and rank0 and now - last_print >= progress_interval:
                     last_print = now
                     _progress(sim, end, now - wall0)
-            frame()
+            frame()   # after SIGTERM: the state it stopped at, off the output times
             k += 1
-            if max_steps is not None and sim.step_count >= max_steps:
+            if stopped or (max_steps is not None and sim.step_count - sim.start_step >= max_steps):
                 break
     except SolverError:
         writer.close()
         raise
     finally:
         stage.pop()
+        termination.restore()
     writer.close()
+    if stopped:
+        from .errors import Terminated
+        raise Terminated(f"SIGTERM at step {sim.step_count}, t = {sim.time:.6g} s; {out_path} holds "
+                         f"every frame up to this state (`pmps run --restart {out_path}` "
+                         "continues the run)")
     sim.wall_time = _time.perf_counter() - wall0
     if progress and rank0:
         _progress(sim, end, sim.wall_time)
-        steps = max(sim.step_count, 1)
-        print(f"pmps: {sim.step_count} steps to t = {sim.time:.4g} s in {sim.wall_time:.1f} s wall, "
+        taken = sim.step_count - sim.start_step
+        steps = max(taken, 1)
+        since = f" from t = {sim.start_time:.4g} s" if restart is not None else ""
+        print(f"pmps: {taken} steps{since} to t = {sim.time:.4g} s in {sim.wall_time:.1f} s wall, "
               f"{sim.pressure_solver.total_iterations / steps if sim.pressure_solver else 0:.1f} "
               f"CG iterations per step; output {out_path}", flush=True)
     return sim
 
 
+class _Termination:
+    """SIGTERM, which batch systems send before they kill a job at its time limit: the run
+    finishes its step, writes a frame and stops. The signal reaches the ranks at different
+    moments, so they agree on it after every step (one small allreduce)."""
+
+    def __init__(self, comm):
+        self.comm, self.signum, self._previous = comm, 0, None
+        if threading.current_thread() is threading.main_thread():
+            self._previous = signal.signal(signal.SIGTERM, self._note)
+
+    def _note(self, signum, frame):
+        self.signum = signum
+
+    def requested(self):
+        if self.comm.size == 1:
+            return bool(self.signum)
+        from mpi4py import MPI
+        return bool(self.comm.allreduce(self.signum, op=MPI.MAX))
+
+    def restore(self):
+        if self._previous is not None:
+            signal.signal(signal.SIGTERM, self._previous)
+            self._previous = None
+
+
 def _progress(sim, end, elapsed):
-    eta = elapsed / sim.time * (end - sim.time) if sim.time > 0 else float("nan")
+    done = sim.time - sim.start_time
+    eta = elapsed / done * (end - sim.time) if done > 0 else float("nan")
     print(f"step {sim.step_count:6d}  t = {sim.time:.4f} s  dt = {sim.dt:.2e} s  "
           f"CG {sim.cg_iterations:3d} it  ETA {_hms(eta)}", file=sys.stdout, flush=True)
 

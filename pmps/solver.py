@@ -35,7 +35,11 @@ SKIN_PER_COURANT = 2.5
 class Simulation:
     """The state of a run on one rank and the time step that advances it."""
 
-    def __init__(self, case, particles, comm):
+    def __init__(self, case, particles, comm, restart=None):
+        """particles: this rank's initial slab or the whole set (see below). restart: the state
+        of a run between two steps (pmps.restart.load_restart): particles is then any block of
+        them with their ids, and restart.time, .step and the per-particle .pressure and
+        .active (aligned with particles) continue that run."""
         self.case = case
         self.comm = comm
         d = case.data
@@ -115,11 +119,14 @@ class Simulation:
 
         # `particles` is this rank's initial slab with its global ids (geometry.
         # build_local_particles), or the whole set (build_particles), of which it keeps its slab.
-        owner = self.decomp.owner(particles.position)
-        mine = np.flatnonzero(owner == comm.rank)
-        stray = particles.gid is not None and mine.size != len(particles)
-        if self.decomp.max(int(stray)):      # on every rank alike: none waits for the others
-            raise ValueError("a slab-local particle set must hold only this rank's initial slab")
+        if restart is None:
+            owner = self.decomp.owner(particles.position)
+            mine = np.flatnonzero(owner == comm.rank)
+            stray = particles.gid is not None and mine.size != len(particles)
+            if self.decomp.max(int(stray)):  # on every rank alike: none waits for the others
+                raise ValueError("a slab-local particle set must hold only this rank's initial slab")
+        else:
+            mine = np.arange(len(particles))  # a block read from a file: migrated below
         gid = mine if particles.gid is None else particles.gid[mine]
         self.n_total = self.decomp.sum(int(mine.size))
         # collective below (the pistons' ghosts): every rank must agree
@@ -139,6 +146,9 @@ class Simulation:
         }
         self.time = 0.0
         self.step_count = 0
+        if restart is not None:
+            self._restore(restart)
+        self.start_time, self.start_step = self.time, self.step_count
         self.dt = 0.0
         self.cg_iterations = 0
         self.fluid_count0 = self.count(FLUID)
@@ -149,6 +159,21 @@ class Simulation:
             ("neighbours", "MPSNeighbours"), ("assembly", "MPSAssembly"), ("kernels", "MPSKernels"))}
         self._prepare()
         self._number_density_now()
+
+    def _restore(self, state):
+        """Continue a run: its time, step, pressures (the warm start and the compressibility
+        term of the next PPE), which particles are still in the domain, and the pistons' home
+        positions; then every particle goes to the rank whose slab holds it."""
+        o = self.owned
+        self.time, self.step_count = float(state.time), int(state.step)
+        o["pressure"] = np.asarray(state.pressure, np.float64).copy()
+        o["active"] = np.asarray(state.active, np.bool_).copy()
+        if self.has_pistons:
+            from .geometry import piston_displacement
+            sel = np.flatnonzero(o["piston"] >= 0)
+            disp = np.asarray(piston_displacement(self.case, self.time)).reshape(-1, 2)
+            o["home"][sel] = o["position"][sel] - disp[o["piston"][sel]]
+        self.owned = self.decomp.migrate(o)
 
     # ------------------------------------------------------------------ bookkeeping
     def count(self, kind):

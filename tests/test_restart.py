@@ -1,0 +1,195 @@
+"""Restarts: a run continued from its output file goes on as if it had never stopped.
+
+The continuation cannot be bit-identical: a restarted rank stores the particles of a cell in id
+order, the running one in the order they came in, so sums are taken in another order. What is
+left is round-off, grown over the steps since the restart (measured for the dam break over 20
+steps: 2e-12 m in position, 4e-10 m/s in velocity, 2e-9 of the peak pressure). The bounds are
+~50x that, and tests/restart_perturbed.py shows they catch a restart that loses a state: one
+without its pressures is off by 1e-5 m, one whose velocities are off by one part in a million by
+2e-8 m.
+"""
+import json
+
+import h5py
+import numpy as np
+import pytest
+
+from conftest import PYTHON, ROOT, pmps_env, run_pmps
+
+CASE = "cases/dam_break.toml"
+SETS = ["--set", "output.interval=0.02"]
+FIELDS = ("position", "velocity", "pressure", "number_density", "active")
+POSITION_TOL = 1e-10       # [m] (l0 = 10 mm)
+VELOCITY_TOL = 1e-8        # [m/s]
+PRESSURE_TOL = 1e-7        # of the peak pressure
+
+
+def _read(path):
+    from pmps.output import read_frames
+    return read_frames(path)
+
+
+def _differences(a, b):
+    """Largest differences of the last frames of two runs: position [m], velocity [m/s],
+    pressure (relative to the peak)."""
+    return (float(np.abs(a.position[-1] - b.position[-1]).max()),
+            float(np.abs(a.velocity[-1] - b.velocity[-1]).max()),
+            float(np.abs(a.pressure[-1] - b.pressure[-1]).max() / np.abs(a.pressure[-1]).max()))
+
+
+def _assert_continues(a, b):
+    dx, du, dp = _differences(a, b)
+    assert b.step[-1] == a.step[-1] and b.time[-1] == pytest.approx(a.time[-1], abs=1e-12)
+    assert np.array_equal(a.active[-1], b.active[-1])
+    assert dx < POSITION_TOL and du < VELOCITY_TOL and dp < PRESSURE_TOL, (dx, du, dp)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    """The coarse dam break to t = 0.06 s (60 steps) on one rank, frames every 0.02 s."""
+    out = tmp_path_factory.mktemp("restart") / "full.h5"
+    run_pmps(["run", CASE, "--out", out, "--quiet", "--end-time", "0.06"] + SETS)
+    return _read(out)
+
+
+def test_restart_appends_to_the_file_and_continues_the_run(tmp_path, uninterrupted):
+    part = tmp_path / "part.h5"
+    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS)
+    # killed while writing its next frame: fields written, its time not yet
+    with h5py.File(part, "r+") as f:
+        for name in ("position", "velocity"):
+            f["frames/" + name].resize(f["frames/" + name].shape[0] + 1, axis=0)
+    r = run_pmps(["run", "--restart", part, "--end-time", "0.06"])
+    assert "from t = 0.04 s to t = 0.06 s" in r.stdout
+    a, b = uninterrupted, _read(part)
+    assert np.allclose(b.time, [0.0, 0.02, 0.04, 0.06], atol=1e-12)
+    for name in FIELDS:   # the frames of the first run are kept as they were
+        assert np.array_equal(getattr(a, name)[:3], getattr(b, name)[:3]), name
+    _assert_continues(a, b)
+    restarts = json.loads(b.attrs["restarts"])
+    assert len(restarts) == 1 and restarts[0]["step"] == 40
+    assert restarts[0]["time"] == pytest.approx(0.04, abs=1e-12)
+    assert "end = 1.0" in b.attrs["case"]      # the first run's attributes stay
+    assert b.attrs["case"] == a.attrs["case"]
+    assert part.with_suffix(".xmf").read_text().count("<Time ") == 4
+
+
+@pytest.mark.parametrize("first, then", [(2, 1), (1, 2)])
+def test_restart_on_another_number_of_ranks(tmp_path, uninterrupted, first, then):
+    part, cont = tmp_path / "part.h5", tmp_path / "cont.h5"
+    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS, np=first)
+    run_pmps(["run", CASE, "--restart", part, "--out", cont, "--quiet", "--end-time", "0.06"]
+             + SETS, np=then)
+    b = _read(cont)
+    # a new file starts with the frame restarted from
+    assert np.allclose(b.time, [0.04, 0.06], atol=1e-12) and list(b.step) == [40, 60]
+    assert np.array_equal(b.kind, uninterrupted.kind) and np.array_equal(b.fluid, uninterrupted.fluid)
+    assert len(_read(part).time) == 3          # the file restarted from is left alone
+    if first == 1:
+        # the same ranks as the uninterrupted run up to the restart: its state exactly (the
+        # number density is recomputed, on other ranks: equal to round-off)
+        for name in ("position", "velocity", "pressure", "active"):
+            assert np.array_equal(getattr(b, name)[0], getattr(uninterrupted, name)[2]), name
+    _assert_continues(uninterrupted, b)
+
+
+@pytest.mark.parametrize("lose", ["pressure", "velocity"])
+def test_the_comparison_catches_a_restart_that_loses_state(tmp_path, uninterrupted, lose):
+    """The control of the tests above: the same restart, with its pressures zeroed or its
+    velocities off by 1e-6, is far outside their bounds."""
+    import subprocess
+    part = tmp_path / "part.h5"
+    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS)
+    subprocess.run([PYTHON, str(ROOT / "tests" / "restart_perturbed.py"), str(part), lose, "0.06"],
+                   cwd=ROOT, env=pmps_env(), check=True, capture_output=True, timeout=300)
+    dx, du, dp = _differences(uninterrupted, _read(part))
+    assert dx > 100 * POSITION_TOL and du > 100 * VELOCITY_TOL, (dx, du, dp)
+
+
+def test_restart_with_pistons_on_two_ranks(tmp_path):
+    """Pistons keep their prescribed motion through a restart (their home positions are
+    recovered from the frame); 2 ranks before and after."""
+    full, part = tmp_path / "full.h5", tmp_path / "part.h5"
+    common = ["cases/piston.toml", "--quiet", "--set", "output.interval=0.05"]
+    run_pmps(["run"] + common + ["--out", full, "--end-time", "0.1"], np=2)
+    run_pmps(["run"] + common + ["--out", part, "--end-time", "0.05"], np=2)
+    run_pmps(["run", "--restart", part, "--end-time", "0.1", "--quiet"], np=2)
+    a, b = _read(full), _read(part)
+    with h5py.File(part, "r") as f:
+        piston = f["particles/piston"][()]
+    assert (piston >= 0).sum() > 0
+    sel = piston >= 0
+    assert np.abs(a.position[-1][sel] - b.position[-1][sel]).max() < 1e-12
+    assert np.abs(a.velocity[-1][sel] - b.velocity[-1][sel]).max() < 1e-12
+    # the piston case's round-off grows faster (1 and 2 ranks differ by 1e-6 m after 0.1 s)
+    fluid = a.kind == 0
+    assert np.abs(a.position[-1][fluid] - b.position[-1][fluid]).max() < 1e-6
+
+
+def test_restart_of_a_finished_run_has_nothing_to_do(tmp_path):
+    out = tmp_path / "o.h5"
+    run_pmps(["run", CASE, "--out", out, "--quiet", "--end-time", "0.01"])
+    r = run_pmps(["run", "--restart", out, "--end-time", "0.01"], np=2)
+    assert "nothing to do" in r.stdout and "Option left" not in r.stdout + r.stderr
+    assert len(_read(out).time) == 2
+
+
+def _bad_restart(tmp_path, kind):
+    out = tmp_path / "o.h5"
+    if kind == "missing":
+        return ["run", "--restart", tmp_path / "none.h5"], "none.h5"
+    fields = ["--set", "output.fields=['position','velocity','active']"] if kind == "fields" else []
+    run_pmps(["run", CASE, "--out", out, "--quiet", "--max-steps", "2"] + fields)
+    if kind == "fields":
+        return ["run", "--restart", out], "/frames/pressure"
+    if kind == "spacing":
+        return ["run", CASE, "--restart", out, "--set", "particles.spacing=0.02"], "particles.spacing"
+    if kind == "not_hdf5":
+        bad = tmp_path / "bad.h5"
+        bad.write_text("not a file of frames")
+        return ["run", "--restart", bad], "bad.h5"
+    raise AssertionError(kind)
+
+
+@pytest.mark.parametrize("kind", ["missing", "fields", "spacing", "not_hdf5"])
+def test_bad_restart_one_message_exit_2_on_two_ranks(tmp_path, kind):
+    args, expect = _bad_restart(tmp_path, kind)
+    r = run_pmps(args, np=2, timeout=120, check=False)
+    assert r.returncode == 2, r.stdout + r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("pmps: error:") and expect in lines[0]
+    assert "Traceback" not in r.stderr + r.stdout
+
+
+def test_sigterm_writes_the_state_stops_and_the_run_continues(tmp_path):
+    """A batch system's SIGTERM before its time limit: every rank finishes the step, the state
+    goes into one more frame, the run stops (one line, no traceback), and --restart goes on."""
+    import signal
+    import subprocess
+    import time
+    out = tmp_path / "t.h5"
+    cmd = ["mpiexec", "--quiet", "-n", "2", PYTHON, "-m", "pmps", "run", CASE, "--out", str(out),
+           "--end-time", "5"] + SETS
+    proc = subprocess.Popen(cmd, cwd=ROOT, env=pmps_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    xmf = out.with_suffix(".xmf")
+    deadline = time.time() + 180
+    while time.time() < deadline and proc.poll() is None:
+        if xmf.exists() and xmf.read_text().count("<Time ") >= 3:   # rank 0 writes it per frame
+            break
+        time.sleep(0.05)
+    assert proc.poll() is None, "the run ended before it could be signalled"
+    proc.send_signal(signal.SIGTERM)
+    stdout, stderr = proc.communicate(timeout=180)
+    assert proc.returncode != 0
+    assert "pmps: stopped: SIGTERM" in stderr and "Traceback" not in stdout + stderr, stderr
+    a = _read(out)
+    assert a.n_frames >= 4 and a.step[-1] > a.step[-2]
+    # the frames before it lie on the output times; the last is where it stopped
+    assert np.allclose(a.time[:-1], 0.02 * np.arange(a.n_frames - 1), atol=1e-12)
+    next_output = 0.02 * (np.floor(a.time[-1] / 0.02 + 1e-9) + 1)
+    run_pmps(["run", "--restart", out, "--end-time", f"{next_output:.6f}", "--quiet"])
+    b = _read(out)
+    assert b.n_frames == a.n_frames + 1 and b.time[-1] == pytest.approx(next_output, abs=1e-12)
+    assert np.array_equal(b.position[:a.n_frames], a.position)
