@@ -428,6 +428,11 @@ class FrameWriter:
         if root and "position" in self.fields:  # the XDMF geometry is /frames/position
             self._write_xdmf()
 
+    @property
+    def times(self):
+        """Times [s] of the complete frames in the file."""
+        return list(self._times)
+
     def close(self):
         """Collective. Closes the file (the XDMF file is already up to date)."""
         if self.file is not None:

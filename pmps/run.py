@@ -108,9 +108,12 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
             k += 1
             if stopped or (max_steps is not None and sim.step_count - sim.start_step >= max_steps):
                 break
-    except SolverError:
+    except SolverError as e:
         writer.close()
-        raise
+        last = writer.times[-1] if writer.times else sim.start_time
+        raise SolverError(f"{e}; {out_path} keeps every frame up to t = {last:.6g} s (`pmps run "
+                          f"--restart {out_path}` continues from there, e.g. with other solver "
+                          "options)") from None
     finally:
         stage.pop()
         termination.restore()

@@ -56,8 +56,13 @@ def test_unconverged_solve_is_reported_and_frames_kept(tmp_path):
                   "-ksp_max_it", "1", "-ksp_rtol", "1e-14", "-pc_type", "jacobi"], np=2, check=False)
     assert r.returncode == 3
     assert "did not converge" in r.stderr and "step 1" in r.stderr and "t = " in r.stderr
+    assert f"--restart {out}" in r.stderr
     with h5py.File(out, "r") as f:
         assert f["frames/time"].shape[0] == 1  # the initial frame survives
+    # and the run goes on from it with the default solver
+    run_pmps(["run", "--restart", out, "--quiet", "--end-time", "0.01"], np=2)
+    with h5py.File(out, "r") as f:
+        assert list(f["frames/step"]) == [0, 10] and f["frames/time"][-1] == pytest.approx(0.01)
 
 
 def test_help_lists_commands():

@@ -52,9 +52,22 @@ def uninterrupted(tmp_path_factory):
     return _read(out)
 
 
-def test_restart_appends_to_the_file_and_continues_the_run(tmp_path, uninterrupted):
-    part = tmp_path / "part.h5"
-    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS)
+@pytest.fixture(scope="module")
+def stopped_at_004(tmp_path_factory):
+    """The same run stopped at t = 0.04 s (step 40); tests take a copy."""
+    out = tmp_path_factory.mktemp("restart") / "part.h5"
+    run_pmps(["run", CASE, "--out", out, "--quiet", "--end-time", "0.04"] + SETS)
+    return out
+
+
+def _copy(src, dst):
+    import shutil
+    shutil.copyfile(src, dst)
+    return dst
+
+
+def test_restart_appends_to_the_file_and_continues_the_run(tmp_path, uninterrupted, stopped_at_004):
+    part = _copy(stopped_at_004, tmp_path / "part.h5")
     # killed while writing its next frame: fields written, its time not yet
     with h5py.File(part, "r+") as f:
         for name in ("position", "velocity"):
@@ -75,9 +88,12 @@ def test_restart_appends_to_the_file_and_continues_the_run(tmp_path, uninterrupt
 
 
 @pytest.mark.parametrize("first, then", [(2, 1), (1, 2)])
-def test_restart_on_another_number_of_ranks(tmp_path, uninterrupted, first, then):
+def test_restart_on_another_number_of_ranks(tmp_path, uninterrupted, stopped_at_004, first, then):
     part, cont = tmp_path / "part.h5", tmp_path / "cont.h5"
-    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS, np=first)
+    if first == 1:
+        _copy(stopped_at_004, part)
+    else:
+        run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS, np=first)
     run_pmps(["run", CASE, "--restart", part, "--out", cont, "--quiet", "--end-time", "0.06"]
              + SETS, np=then)
     b = _read(cont)
@@ -94,12 +110,12 @@ def test_restart_on_another_number_of_ranks(tmp_path, uninterrupted, first, then
 
 
 @pytest.mark.parametrize("lose", ["pressure", "velocity"])
-def test_the_comparison_catches_a_restart_that_loses_state(tmp_path, uninterrupted, lose):
+def test_the_comparison_catches_a_restart_that_loses_state(tmp_path, uninterrupted, stopped_at_004,
+                                                          lose):
     """The control of the tests above: the same restart, with its pressures zeroed or its
     velocities off by 1e-6, is far outside their bounds."""
     import subprocess
-    part = tmp_path / "part.h5"
-    run_pmps(["run", CASE, "--out", part, "--quiet", "--end-time", "0.04"] + SETS)
+    part = _copy(stopped_at_004, tmp_path / "part.h5")
     subprocess.run([PYTHON, str(ROOT / "tests" / "restart_perturbed.py"), str(part), lose, "0.06"],
                    cwd=ROOT, env=pmps_env(), check=True, capture_output=True, timeout=300)
     dx, du, dp = _differences(uninterrupted, _read(part))
