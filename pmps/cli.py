@@ -158,7 +158,9 @@ def cmd_run(argv):
     out = (args.out or (args.restart if args.restart else None) or case.data["output"].get("file")
            or os.path.join("results", case.name + ".h5"))
     opts = PETSc.Options().getAll()
-    options_text = " ".join(f"-{k} {v}".strip() for k, v in sorted(opts.items()))
+    # a flag (-options_left, -ksp_monitor) has no value: getAll gives None or ""
+    options_text = " ".join(f"-{k} {v}".strip() if v not in (None, "") else f"-{k}"
+                            for k, v in sorted(opts.items()))
     from .run import run_case
     run_case(case, comm, out, petsc_options=options_text, end_time=args.end_time,
              progress=not args.quiet, progress_interval=args.progress_interval,
@@ -167,10 +169,13 @@ def cmd_run(argv):
 
 
 def cmd_info(argv):
-    p = Parser(prog="pmps info", description="Summarise a case without running it.")
-    p.add_argument("case")
+    p = Parser(prog="pmps info", description="Summarise a case without running it, or what an "
+               "output file holds (FILE.h5: frames, times, restarts; what --restart continues).")
+    p.add_argument("case", help="case file (TOML) or pmps output file (.h5)")
     p.add_argument("--set", action="extend", nargs="+", default=[], metavar="KEY=VALUE")
     args = p.parse_args(argv)
+    if args.case.endswith((".h5", ".hdf5")):
+        return _info_output(args.case)
     import numpy as np
     from . import DUMMY, FLUID, WALL
     from .case import load_case
@@ -208,3 +213,43 @@ def cmd_info(argv):
     print(f"time: end {t['end']:g} s, dt_max {t['dt_max']:g} s, Courant {t['courant']:g}; "
           f"output every {d['output']['interval']:g} s")
     return 0
+
+
+def _info_output(path):
+    """`pmps info FILE.h5`: what a run wrote and where a restart would go on from."""
+    import numpy as np
+    from .output import read_frames
+    from .restart import previous_restarts
+    try:
+        a = read_frames(path, frames=[])
+        import h5py
+        with h5py.File(path, "r") as f:
+            times, steps = f["frames/time"][()], f["frames/step"][: len(f["frames/time"])]
+            unfinished = max((f["frames/" + k].shape[0] for k in a.fields), default=0) > len(times)
+    except (OSError, ValueError) as e:
+        raise PmpsError(f"{path}: not a pmps output file ({e})") from None
+    at = a.attrs
+    kinds = np.bincount(a.kind, minlength=3)
+    print(f"output {path}: case {at.get('case_name', '?')}, pmps {at.get('pmps_version', '?')}, "
+          f"written on {_ranks(at.get('ranks', '?'))}")
+    print(f"particles: {len(a.id)} = {kinds[0]} fluid + {kinds[1]} wall + {kinds[2]} dummy; "
+          f"l0 = {at.get('l0', float('nan')):g} m; fluids {at.get('fluid_names', [])}")
+    if len(times):
+        print(f"frames: {len(times)}, t = {times[0]:.6g} ... {times[-1]:.6g} s, steps "
+              f"{steps[0]} ... {steps[-1]}; fields {', '.join(a.fields)}")
+    else:
+        print("frames: none complete")
+    if unfinished:
+        print("  one frame after these is unfinished (the run was killed while writing it); "
+              "readers and restarts ignore it")
+    for r in previous_restarts(path):
+        print(f"restarted at t = {r.get('time', float('nan')):.6g} s (step {r.get('step')}) on "
+              f"{_ranks(r.get('ranks'))}")
+    print(f"options: {at.get('petsc_options', '')}")
+    if len(times):
+        print(f"`pmps run --restart {path} --end-time T` continues from t = {times[-1]:.6g} s")
+    return 0
+
+
+def _ranks(n):
+    return f"{n} rank" if n == 1 else f"{n} ranks"

@@ -30,6 +30,7 @@ def test_petsc_options_reach_petsc_and_are_stored(tmp_path):
     with h5py.File(out, "r") as f:
         opts = f.attrs["petsc_options"]
         assert "-pc_type jacobi" in opts and "-ksp_rtol 1e-9" in opts
+        assert "None" not in opts and "-options_left" in opts   # a flag is stored bare
         assert "end = 0.01" in f.attrs["case"]
         assert f["frames/time"].shape[0] >= 1
 

@@ -209,3 +209,13 @@ def test_sigterm_writes_the_state_stops_and_the_run_continues(tmp_path):
     b = _read(out)
     assert b.n_frames == a.n_frames + 1 and b.time[-1] == pytest.approx(next_output, abs=1e-12)
     assert np.array_equal(b.position[:a.n_frames], a.position)
+
+
+def test_info_tells_what_a_file_holds_and_where_a_restart_goes_on(tmp_path, stopped_at_004):
+    part = _copy(stopped_at_004, tmp_path / "part.h5")
+    r = run_pmps(["info", part])
+    assert "frames: 3, t = 0 ... 0.04 s, steps 0 ... 40" in r.stdout
+    assert f"--restart {part}" in r.stdout and "continues from t = 0.04 s" in r.stdout
+    run_pmps(["run", "--restart", part, "--end-time", "0.06", "--quiet"])
+    r = run_pmps(["info", part])
+    assert "restarted at t = 0.04 s (step 40) on 1 rank" in r.stdout
