@@ -151,6 +151,10 @@ def cmd_run(argv):
             return 0
     from .petsc import init
     solver_opts = case.data["solver"]["options"].split()
+    if args.restart is not None:
+        # the run goes on with the PETSc options it had; the case's and the command line's win
+        from .restart import stored_petsc_options
+        solver_opts = stored_petsc_options(args.restart) + solver_opts
     init(solver_opts + petsc + ["-options_left"] * ("-options_left" not in " ".join(petsc)))
     from mpi4py import MPI
     from petsc4py import PETSc

@@ -33,6 +33,14 @@ def restart_case(path, overrides=()):
     return case
 
 
+def stored_petsc_options(path):
+    """The PETSc options a run had (root attribute petsc_options, as the command line would
+    give them), without -options_left, which pmps adds itself."""
+    text = _root_attrs(path).get("petsc_options", "")
+    words = text.split() if isinstance(text, str) else []
+    return [w for w in words if w != "-options_left"]
+
+
 def stored_fields(path):
     """The per-particle frame fields of a pmps output file, in the file's order."""
     import h5py

@@ -60,8 +60,9 @@ def test_unconverged_solve_is_reported_and_frames_kept(tmp_path):
     assert f"--restart {out}" in r.stderr
     with h5py.File(out, "r") as f:
         assert f["frames/time"].shape[0] == 1  # the initial frame survives
-    # and the run goes on from it with the default solver
-    run_pmps(["run", "--restart", out, "--quiet", "--end-time", "0.01"], np=2)
+    # and the run goes on from it, with the options corrected on the restart's command line
+    run_pmps(["run", "--restart", out, "--quiet", "--end-time", "0.01", "-ksp_max_it", "10000",
+              "-ksp_rtol", "1e-8"], np=2)
     with h5py.File(out, "r") as f:
         assert list(f["frames/step"]) == [0, 10] and f["frames/time"][-1] == pytest.approx(0.01)
 

@@ -219,3 +219,13 @@ def test_info_tells_what_a_file_holds_and_where_a_restart_goes_on(tmp_path, stop
     run_pmps(["run", "--restart", part, "--end-time", "0.06", "--quiet"])
     r = run_pmps(["info", part])
     assert "restarted at t = 0.04 s (step 40) on 1 rank" in r.stdout
+
+
+def test_restart_keeps_the_runs_petsc_options_and_the_command_line_wins(tmp_path):
+    out = tmp_path / "o.h5"
+    run_pmps(["run", CASE, "--out", out, "--quiet", "--end-time", "0.01", "-pc_type", "jacobi",
+              "-ksp_rtol", "1e-9"])
+    run_pmps(["run", "--restart", out, "--quiet", "--end-time", "0.02", "-ksp_rtol", "1e-10"])
+    options = json.loads(_read(out).attrs["restarts"])[0]["petsc_options"]
+    assert "-pc_type jacobi" in options and "-ksp_rtol 1e-10" in options, options
+    assert "1e-9" not in options
