@@ -206,6 +206,17 @@ SCHEMA = {
         "start": Key("float", 0.0, non_negative, "s", "time it starts moving"),
         "travel": Key("float", REQUIRED, positive, "m", "distance it moves, then it stops"),
     }),
+    "probe": TableArray({
+        "name": Key("str", REQUIRED, None, "", "name of the probe: its samples are /probes/NAME in the output"),
+        "quantity": Key("str", "pressure", one_of("pressure", "water_level"), "",
+                        "pressure: the mean pressure of the fluid and wall particles within radius of "
+                        "position, weighted by (1 - r/radius)^2 [Pa]; water_level: the height of the "
+                        "highest fluid particle (with at least half the lattice's number density) "
+                        "within one spacing of the vertical line through position and above it, "
+                        "plus half a spacing [m]"),
+        "position": Key("vec2", REQUIRED, None, "m", "where it measures (water_level: a point of its vertical line)"),
+        "radius": Key("float", 2.1, positive, "l0", "radius of the pressure average"),
+    }),
     "physics": Table({
         "gravity": Key("vec2", [0.0, -9.81], None, "m/s^2", "gravitational acceleration"),
     }),
@@ -250,6 +261,8 @@ SCHEMA = {
     "output": Table({
         "interval": Key("float", 0.02, positive, "s", "time between written frames"),
         "file": Key("str", "", None, "", 'HDF5 output file; "" means results/<case name>.h5'),
+        "probe_interval": Key("float", 0.0, non_negative, "s",
+                              "time between probe samples; 0: after every step"),
         "fields": Key("str_list", ["position", "velocity", "pressure", "number_density", "active"],
                       subset_of("position", "velocity", "pressure", "number_density", "active"), "",
                       "per-particle fields written in each frame"),
@@ -721,6 +734,24 @@ def _cross_checks(data, err):
         if not (dom["lower"][0] < dom["upper"][0] and dom["lower"][1] < dom["upper"][1]):
             raise err(("domain", "upper"), "must be above and right of domain.lower "
                                            f"(lower = {_toml_value(dom['lower'])})")
+    names = set()
+    for i, pr in enumerate(data["probe"]):
+        name = pr["name"]
+        if not re.fullmatch(r"[A-Za-z0-9_.+-]+", name):
+            raise err(("probe", i, "name"), "must be letters, digits and _ . + - only (it names an "
+                                            f"HDF5 dataset; got {_toml_value(name)})")
+        if name in names:
+            raise err(("probe", i, "name"), f"the probe name {_toml_value(name)} is given twice")
+        names.add(name)
+
+
+def _check_probes_inside(data, err):
+    lo, hi = data["domain"]["lower"], data["domain"]["upper"]
+    for i, pr in enumerate(data["probe"]):
+        x, y = pr["position"]
+        if not (lo[0] <= x <= hi[0] and lo[1] <= y <= hi[1]):
+            raise err(("probe", i, "position"), f"outside the domain {_toml_value(lo)} .. "
+                                                f"{_toml_value(hi)} m")
 
 
 def _fill_domain(data):
@@ -765,6 +796,7 @@ def case_from_text(text, path="<case>", overrides=()):
     data = _validate(raw, err)
     _cross_checks(data, err)
     _fill_domain(data)
+    _check_probes_inside(data, err)
     return Case(path=path, name=path.stem, data=data, text=dumps(data), source=text,
                 user_data=user, overridden=overridden)
 

@@ -246,6 +246,11 @@ def _info_output(path):
     if unfinished:
         print("  one frame after these is unfinished (the run was killed while writing it); "
               "readers and restarts ignore it")
+    from .output import read_probes
+    g = read_probes(path)
+    for name, v in g.values.items():
+        print(f"probe {name}: {g.attrs[name].get('quantity', '?')} [{g.units[name]}] at "
+              f"{g.attrs[name].get('position')}, {len(v)} samples")
     for r in previous_restarts(path):
         print(f"restarted at t = {r.get('time', float('nan')):.6g} s (step {r.get('step')}) on "
               f"{_ranks(r.get('ranks'))}")

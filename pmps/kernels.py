@@ -1091,3 +1091,44 @@ def curvature_fit(pos, kind, fluid, row, nd_curvature, centres, start, end, indi
         c2 = (s0 * (s2 * t2 - t1 * s3) - s1 * (s1 * t2 - t1 * s2) + t0 * (s1 * s3 - s2 * s2)) / det
         kappa = 2.0 * c2 / (1.0 + c1 * c1) ** 1.5
         out[i] = min(max(kappa, -kappa_max), kappa_max)
+
+
+@njit(cache=True)
+def probe_partials(pos, kind, active, pressure, number_density, m, probe_pos, is_level, radius,
+                   half_width, n_min, out):
+    """This rank's share of the probes, over its owned particles 0..m-1 (pmps.probes).
+
+    Pressure probe q: out[q] = (sum w p, sum w) over active fluid and wall particles closer than
+    radius[q], w = (1 - r/radius)^2 (smooth, and finite where a particle sits on the probe).
+    Water-level probe q: out[q, 0] = the highest y of an active fluid particle with
+    number_density >= n_min within half_width of the vertical line x = probe_pos[q, 0] and
+    above probe_pos[q, 1]; -inf if none.
+    """
+    for q in range(probe_pos.shape[0]):
+        px = probe_pos[q, 0]
+        py = probe_pos[q, 1]
+        if is_level[q]:
+            best = -np.inf
+            for i in range(m):
+                if (active[i] and kind[i] == FLUID and abs(pos[i, 0] - px) < half_width
+                        and pos[i, 1] >= py and number_density[i] >= n_min and pos[i, 1] > best):
+                    best = pos[i, 1]
+            out[q, 0] = best
+            out[q, 1] = 0.0
+            continue
+        re = radius[q]
+        sw = 0.0
+        swp = 0.0
+        for i in range(m):
+            if not active[i] or kind[i] == DUMMY:
+                continue
+            dx = pos[i, 0] - px
+            dy = pos[i, 1] - py
+            r2 = dx * dx + dy * dy
+            if r2 < re * re:
+                s = 1.0 - math.sqrt(r2) / re
+                w = s * s
+                sw += w
+                swp += w * pressure[i]
+        out[q, 0] = swp
+        out[q, 1] = sw

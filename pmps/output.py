@@ -234,7 +234,8 @@ class FrameWriter:
     All methods are collective over ``comm``.
     """
 
-    def __init__(self, path, comm, n_particles, attrs, fields=DEFAULT_FIELDS, append=False):
+    def __init__(self, path, comm, n_particles, attrs, fields=DEFAULT_FIELDS, append=False,
+                 probes=None):
         """Collective. Creates the file (and its parent directory, on rank 0 before a barrier).
 
         comm: an mpi4py communicator (may be size 1; then the file is opened without the mpio
@@ -244,6 +245,7 @@ class FrameWriter:
         append=True (a restart): the file exists and further frames follow its complete ones;
         an unfinished frame after them is dropped, `attrs` are added to the root attributes
         (the original ones stay unless named), and the file's own fields are written.
+        probes: name -> attributes (quantity, units, ...) of the time series in /probes, or None.
         """
         h5py = _h5py()
         self.comm = _SerialComm() if comm is None else comm
@@ -276,6 +278,7 @@ class FrameWriter:
             self._open_frames(attrs)
         else:
             self._create(attrs)
+        self._probe_group(probes or {}, append)
         self.file.flush()
         self.xdmf_path = self.path.with_suffix(".xmf")
 
@@ -341,6 +344,57 @@ class FrameWriter:
             if ds.shape[0] != k:
                 ds.resize(k, axis=0)
         self._times = [float(t) for t in self._time[()]]
+
+    def _probe_group(self, probes, append):
+        self.probe_names = list(probes)
+        self._probes = {}
+        if not probes and not (append and "probes" in self.file):
+            return
+        if append:
+            g = self.file.get("probes")
+            have = [] if g is None else [k for k in g if k not in ("time", "step")]
+            if sorted(have) != sorted(probes):
+                raise ValueError(f"{self.path}: its probes {sorted(have)} differ from the case's "
+                                 f"{sorted(probes)}: write the continuation to another file")
+            # samples after the last complete frame belong to steps a restart takes again
+            t = g["time"][()]
+            keep = int(np.count_nonzero(t <= (self._times[-1] if self._times else -np.inf)))
+            for name in ["time", "step"] + have:
+                g[name].resize(keep, axis=0)
+            self._probes = {name: g[name] for name in ["time", "step"] + have}
+            return
+        g = self.file.create_group("probes")
+        g.attrs["description"] = ("gauges sampled during the run ([[probe]] in the case); "
+                                  "samples up to the last complete frame")
+        for name, dtype, units in (("time", np.float64, "s"), ("step", np.int64, "1")):
+            ds = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=dtype, chunks=(4096,))
+            ds.attrs["units"] = units
+            self._probes[name] = ds
+        for name, meta in probes.items():
+            ds = g.create_dataset(name, shape=(0,), maxshape=(None,), dtype=np.float64,
+                                  chunks=(4096,))
+            for key, value in meta.items():
+                ds.attrs[key] = _attr_value(value)
+            self._probes[name] = ds
+
+    def write_probes(self, times, steps, values):
+        """Collective. Appends probe samples: times (S,) [s], steps (S,), values (S, probes) in
+        the order of the probes given on creation; rank 0's arrays are written (others may pass
+        empty ones)."""
+        if not self._probes:
+            return
+        s = int(self.comm.bcast(len(times) if self.comm.rank == 0 else None, root=0))
+        if s == 0:
+            return
+        root = self.comm.rank == 0
+        k = self._probes["time"].shape[0]
+        columns = [("time", times), ("step", steps)] + [
+            (name, values[:, q] if root else []) for q, name in enumerate(self.probe_names)]
+        for name, col in columns:
+            ds = self._probes[name]
+            ds.resize(k + s, axis=0)
+            self._write(ds, (), k, np.asarray(col if root else [], dtype=ds.dtype))
+        self.file.flush()
 
     # -- low-level writes -------------------------------------------------------------------
     def _write(self, ds, lead, start, block):
@@ -605,3 +659,23 @@ def read_frame_block(path, comm, fields, frame=-1):
         for name in fields:
             setattr(out, name, g[name][k, sl])
     return out
+
+
+def read_probes(path):
+    """The probe samples of a pmps output file: SimpleNamespace(time, step, values: dict name ->
+    (S,) array, units: dict, attrs: dict name -> dict); empty when the run had no probes."""
+    h5py = _h5py()
+    with h5py.File(path, "r") as f:
+        out = types.SimpleNamespace(time=np.zeros(0), step=np.zeros(0, np.int64), values={},
+                                    units={}, attrs={})
+        g = f.get("probes")
+        if g is None:
+            return out
+        out.time, out.step = g["time"][()], g["step"][()]
+        for name in g:
+            if name in ("time", "step"):
+                continue
+            out.values[name] = g[name][()]
+            out.attrs[name] = {k: _decode_attr(v) for k, v in g[name].attrs.items()}
+            out.units[name] = out.attrs[name].get("units", "")
+        return out

@@ -65,7 +65,10 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
             print(f"pmps: {restart} already reaches t = {sim.time:.6g} s (end {end:g} s); "
                   "nothing to do (--end-time continues it further)", flush=True)
         return sim
-    writer = FrameWriter(out_path, comm, sim.n_total, attrs, fields=fields, append=append)
+    from .probes import Probes
+    probes = Probes(case, sim)
+    writer = FrameWriter(out_path, comm, sim.n_total, attrs, fields=fields, append=append,
+                         probes=probes.meta())
     if not append:
         o = sim.owned
         writer.write_static(o["gid"], o["kind"], o["fluid"], o["slip"], o["piston"])
@@ -75,10 +78,15 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
     def frame():
         o = sim.owned
         output_event.begin()
+        writer.write_probes(*probes.take())   # the samples up to this frame, before it
         writer.write_frame(sim.time, sim.step_count, o["gid"], {f: o[f] for f in fields})
         output_event.end()
 
-    if not append:
+    if append:
+        probes.last_time = sim.time           # its sample is in the file with its frame
+    else:
+        if probes:
+            probes.sample(sim)
         frame()
     # -log_view: the time loop in a stage of its own, the set-up in the main stage
     stage = log_stage("MPS time steps")
@@ -95,6 +103,8 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
             target = min(k * interval, end)
             while sim.time < target * (1 - 1e-12) - 1e-15:
                 sim.advance(target)
+                if probes.due(sim.time):
+                    probes.sample(sim)
                 if max_steps is not None and sim.step_count - sim.start_step >= max_steps:
                     break
                 stopped = termination.requested()

@@ -302,3 +302,27 @@ def test_cli_exit_path(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert f"{p}:8: fluid_block.0.fluid" in err and 'undefined fluid "oil"' in err and '"water"' in err
+
+
+PROBE = '\n[[probe]]\nname = "{name}"\nquantity = "{quantity}"\nposition = {position}\n'
+
+
+@pytest.mark.parametrize("probes, key, expect", [
+    ([("p1", "pressure", "[0.1, 0.1]"), ("p1", "water_level", "[0.1, 0.0]")], "probe.1.name",
+     "given twice"),
+    ([("p/1", "pressure", "[0.1, 0.1]")], "probe.0.name", "letters, digits"),
+    ([("p1", "pressure", "[5.0, 0.1]")], "probe.0.position", "outside the domain"),
+    ([("p1", "speed", "[0.1, 0.1]")], "probe.0.quantity", '"pressure", "water_level"'),
+])
+def test_bad_probes(tmp_path, probes, key, expect):
+    text = BASE + "".join(PROBE.format(name=n, quantity=q, position=p) for n, q, p in probes)
+    e, msg = error_of(write(tmp_path, text))
+    assert key in msg and expect in msg and e.line is not None, msg
+
+
+def test_probes_load_with_defaults(tmp_path):
+    case = load_case(write(tmp_path, BASE + PROBE.format(name="gauge_1", quantity="water_level",
+                                                        position="[0.1, 0.0]")))
+    assert case.data["probe"] == [{"name": "gauge_1", "quantity": "water_level",
+                                   "position": [0.1, 0.0], "radius": 2.1}]
+    assert case.data["output"]["probe_interval"] == 0.0

@@ -229,3 +229,25 @@ def test_restart_keeps_the_runs_petsc_options_and_the_command_line_wins(tmp_path
     options = json.loads(_read(out).attrs["restarts"])[0]["petsc_options"]
     assert "-pc_type jacobi" in options and "-ksp_rtol 1e-10" in options, options
     assert "1e-9" not in options
+
+
+def test_probes_go_on_through_a_restart(tmp_path):
+    """The hydrostatic case's gauges every 5 ms: a restart drops samples taken after the frame
+    it starts from (a run killed between them) and goes on with the same sampling."""
+    from pmps.output import read_probes
+    sets = ["--set", "output.interval=0.02", "output.probe_interval=0.005"]
+    full, part = tmp_path / "full.h5", tmp_path / "part.h5"
+    run_pmps(["run", "cases/hydrostatic.toml", "--out", full, "--quiet", "--end-time", "0.06"] + sets)
+    run_pmps(["run", "cases/hydrostatic.toml", "--out", part, "--quiet", "--end-time", "0.04"] + sets)
+    with h5py.File(part, "r+") as f:    # samples written after the last frame, then killed
+        for name in f["probes"]:
+            ds = f["probes/" + name]
+            ds.resize(ds.shape[0] + 2, axis=0)
+            ds[-2:] = 99.0
+    run_pmps(["run", "--restart", part, "--end-time", "0.06", "--quiet"])
+    a, b = read_probes(full), read_probes(part)
+    assert np.allclose(a.time, 0.005 * np.arange(13), atol=1e-12)
+    assert np.array_equal(a.time, b.time) and np.array_equal(a.step, b.step)
+    for name, v in a.values.items():
+        assert np.array_equal(v[:9], b.values[name][:9])         # up to the restart, as written
+        assert np.allclose(v, b.values[name], rtol=1e-7, atol=1e-9), name

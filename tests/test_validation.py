@@ -112,3 +112,51 @@ def test_hydrostatic_mean_pressure_and_containment(hydrostatic):
 def test_hydrostatic_pressure_noise(hydrostatic):
     r, mean, std, expected = hydrostatic
     assert std / mean < 0.05
+
+
+def _probe_from_frame(spec, l0, n0, r, k):
+    """A probe's value from frame k, by its definition (pmps.probes), for the comparison."""
+    x, p, kind, act = r.position[k], r.pressure[k], r.kind, r.active[k]
+    px, py = spec["position"]
+    if spec["quantity"] == "pressure":
+        re = spec["radius"] * l0
+        d = np.hypot(x[:, 0] - px, x[:, 1] - py)
+        sel = act & (kind != 2) & (d < re)
+        w = (1 - d[sel] / re) ** 2
+        return float((w * p[sel]).sum() / w.sum()) if sel.any() else 0.0
+    sel = (act & (kind == 0) & (np.abs(x[:, 0] - px) < l0) & (x[:, 1] >= py)
+           & (r.number_density[k] >= 0.5 * n0))
+    return float(x[sel, 1].max() + 0.5 * l0) if sel.any() else py
+
+
+@pytest.mark.validation
+def test_hydrostatic_gauges(hydrostatic, results_dir):
+    """The case's gauges (sampled after every step, on 2 ranks): the pressure 0.2 m below the
+    surface is rho g times its depth below the measured level, the level is the water's depth,
+    and at every frame each gauge reads what its definition gives from the frame's particles."""
+    import tomllib
+    from pmps.output import read_probes
+    r = hydrostatic[0]
+    g = read_probes(r.path)
+    case = tomllib.loads(r.attrs["case"])
+    l0, n0 = r.attrs["l0"], r.attrs["n0"]
+    assert set(g.values) == {"p_depth_0.2", "level_middle"}
+    assert g.units == {"p_depth_0.2": "Pa", "level_middle": "m"}
+    # one sample per step, the last with the last frame
+    assert np.array_equal(g.step, np.arange(len(g.step))) and g.time[-1] == r.time[-1]
+    last = g.time > g.time[-1] - 1.0
+    level = g.values["level_middle"][last]
+    p = g.values["p_depth_0.2"][last]
+    expected = 1000.0 * G * (level.mean() - 0.1)
+    write_report(results_dir, "hydrostatic_gauges.md",
+                 f"gauges over the last second: level {level.mean():.4f} m (std {level.std():.1e} m) "
+                 f"for 0.3 m; pressure at y = 0.1 m {p.mean():.1f} Pa (std {p.std() / p.mean():.2%}) "
+                 f"vs rho g (level - y) = {expected:.1f} Pa ({p.mean() / expected - 1:+.2%})")
+    assert abs(level.mean() - 0.3) < 0.5 * l0 and level.std() < 0.1 * l0
+    assert abs(p.mean() / expected - 1) < 0.03 and p.std() / p.mean() < 0.05
+    at_frames = np.searchsorted(g.step, r.step)
+    assert np.array_equal(g.step[at_frames], r.step)
+    for spec in case["probe"]:
+        probe = g.values[spec["name"]][at_frames]
+        again = [_probe_from_frame(spec, l0, n0, r, k) for k in range(len(r.time))]
+        assert np.allclose(probe, again, rtol=1e-12, atol=1e-9), spec["name"]
