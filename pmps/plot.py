@@ -186,6 +186,39 @@ def _guess_spacing(p):
     return float(span / np.sqrt(len(p))) or 1.0
 
 
+def plot_probes(path, png, dpi=120, width=8.0):
+    """The time series of a file's gauges: a panel per quantity (pressure [Pa], water level
+    [m]), a line per gauge. Returns the PNG's path; ValueError when the file has none."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import h5py
+    from .output import read_probes
+    if not h5py.is_hdf5(str(path)):
+        raise ValueError(f"{path}: not a pmps output file (not HDF5)")
+    g = read_probes(path)
+    if not g.values:
+        raise ValueError(f"{path}: no gauges in this file (the case has no [[probe]])")
+    quantities = sorted({g.attrs[n].get("quantity", "value") for n in g.values})
+    fig, axes = plt.subplots(len(quantities), 1, sharex=True, squeeze=False,
+                             figsize=(width, 2.6 * len(quantities) + 0.6))
+    for ax, q in zip(axes[:, 0], quantities):
+        for name, v in g.values.items():
+            if g.attrs[name].get("quantity", "value") == q:
+                ax.plot(g.time, v, lw=1.0, label=name)
+        unit = next(g.units[n] for n in g.values if g.attrs[n].get("quantity", "value") == q)
+        ax.set_ylabel(f"{q.replace('_', ' ')} [{unit}]")
+        ax.legend(loc="best", fontsize="small")
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    png = pathlib.Path(png)
+    png.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(png, dpi=dpi)
+    plt.close(fig)
+    return png
+
+
 def main(argv=None):
     """CLI: ``pmps plot FILE.h5 [-o PNG] [--frame K] [--color-by ...]``; argv excludes "plot".
 
@@ -201,6 +234,9 @@ def main(argv=None):
                              "negative counts from the end)")
     parser.add_argument("--color-by", default="pressure", choices=COLOR_BY + ("speed",),
                         help="what colours the fluid (default pressure)")
+    parser.add_argument("--probes", action="store_true",
+                        help="draw the gauges' time series (/probes) instead of a frame, one panel "
+                             "per quantity (default PNG: FILE_probes.png)")
     parser.add_argument("--dpi", type=int, default=120)
     parser.add_argument("--width", type=float, default=8.0, help="figure width in inches")
     try:
@@ -211,6 +247,14 @@ def main(argv=None):
     if not path.is_file():
         print(f"pmps plot: {path}: no such file", file=sys.stderr)
         return 2
+    if args.probes:
+        try:
+            png = pathlib.Path(args.output) if args.output else path.with_name(path.stem + "_probes.png")
+            print(plot_probes(path, png, dpi=args.dpi, width=args.width))
+        except (ValueError, OSError, KeyError) as e:
+            print(f"pmps plot: {e}", file=sys.stderr)
+            return 2
+        return 0
     try:
         import h5py
         if not h5py.is_hdf5(str(path)):

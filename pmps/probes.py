@@ -76,6 +76,6 @@ class Probes:
     def take(self):
         """The samples kept since the last call (rank 0; empty elsewhere), and forget them."""
         out = (np.array(self.times, float), np.array(self.steps, np.int64),
-               np.array(self.values, float).reshape(-1, len(self.names)))
+               np.array(self.values, float).reshape(len(self.times), len(self.names)))
         self.times, self.steps, self.values = [], [], []
         return out

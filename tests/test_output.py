@@ -494,3 +494,30 @@ def test_subset_of_fields(tmp_path):
     plot_frame(tmp_path / "s.h5", tmp_path / "s.png")  # no "active": all particles shown
     assert (tmp_path / "s.png").is_file()
     assert main([str(tmp_path / "s.h5"), "--color-by", "velocity"]) == 2
+
+
+def test_probes_roundtrip_and_plot(tmp_path, capsys):
+    """/probes through the writer (samples given with each frame) and `pmps plot --probes`."""
+    from pmps.output import read_probes
+    from pmps.plot import main
+    h5 = tmp_path / "g.h5"
+    meta = {"p1": {"quantity": "pressure", "units": "Pa", "position": [0.1, 0.1], "radius": 0.02},
+            "lvl": {"quantity": "water_level", "units": "m", "position": [0.1, 0.0], "radius": 0.0}}
+    ids = np.arange(4)
+    frame = dict(position=np.zeros((4, 2)), velocity=np.zeros((4, 2)), pressure=np.zeros(4),
+                 number_density=np.zeros(4), active=np.ones(4, bool))
+    with FrameWriter(h5, None, 4, dict(ATTRS), probes=meta) as w:
+        w.write_static(ids, np.zeros(4, np.int8), np.zeros(4, np.int16))
+        for k in range(3):   # three samples per frame
+            t = 0.01 * np.arange(3 * k, 3 * k + 3)
+            w.write_probes(t, np.arange(3 * k, 3 * k + 3), np.c_[1000 * t, 0.3 - t])
+            w.write_frame(t[-1], 3 * k + 2, ids, frame)
+    g = read_probes(h5)
+    assert np.allclose(g.time, 0.01 * np.arange(9)) and list(g.step) == list(range(9))
+    assert np.allclose(g.values["p1"], 10 * np.arange(9)) and g.units == {"p1": "Pa", "lvl": "m"}
+    assert g.attrs["lvl"]["quantity"] == "water_level"
+    assert main([str(h5), "--probes"]) == 0 and (tmp_path / "g_probes.png").is_file()
+    capsys.readouterr()
+    _tank_file(tmp_path / "none.h5")
+    assert main([str(tmp_path / "none.h5"), "--probes"]) == 2
+    assert "no gauges" in capsys.readouterr().err
