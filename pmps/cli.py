@@ -216,6 +216,12 @@ def cmd_info(argv):
     t = d["time"]
     print(f"time: end {t['end']:g} s, dt_max {t['dt_max']:g} s, Courant {t['courant']:g}; "
           f"output every {d['output']['interval']:g} s")
+    for pr in d["probe"]:
+        every = d["output"]["probe_interval"]
+        what = (f"pressure within {pr['radius']:g} l0" if pr["quantity"] == "pressure"
+                else "water level on its vertical line")
+        print(f"probe {pr['name']}: {what} at {pr['position']} m, "
+              + (f"every {every:g} s" if every > 0 else "after every step"))
     return 0
 
 

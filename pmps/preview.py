@@ -87,6 +87,14 @@ def _block_outline(block):
     return np.array(pts)
 
 
+PROBE_COLOUR = "#d62728"
+
+
+def plt_circle(centre, radius):
+    from matplotlib.patches import Circle
+    return Circle(centre, radius, fill=False, lw=0.8, color=PROBE_COLOUR)
+
+
 def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
     """Draw the particles of layout (geometry.Layout) on ax, to scale.
 
@@ -159,6 +167,16 @@ def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
                 f"t = {_fmt(p['start'])}..{_fmt(stop[i])} s", fontsize=7, ha="center", va="bottom",
                 color=PISTON_WALL, bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="none", alpha=0.8))
 
+    # gauges: a pressure gauge is a circle of its averaging radius, a level gauge its line
+    for pr in d.get("probe", []):
+        px, py = pr["position"]
+        if pr["quantity"] == "pressure":
+            ax.add_patch(plt_circle((px, py), pr["radius"] * l0))
+        else:
+            ax.plot([px, px], [py, yu], lw=0.8, ls="-.", color=PROBE_COLOUR)
+        ax.plot([px], [py], marker="x", ms=5, color=PROBE_COLOUR)
+        ax.text(px, py, f" {pr['name']}", fontsize=7, color=PROBE_COLOUR, ha="left", va="bottom")
+
     pad = 0.02 * span
     ax.set_xlim(xl - pad, xu + pad)
     ax.set_ylim(yl - pad, yu + pad)
@@ -183,6 +201,9 @@ def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
             handles.append(Patch(color=PISTON_WALL, label=f"piston wall: {int(np.sum(pist & (ps.kind == WALL)))}"))
             handles.append(Patch(color=PISTON_DUMMY, label=f"piston dummy: {int(np.sum(pist & (ps.kind == DUMMY)))}"))
         handles.append(Line2D([], [], ls="--", color="#888888", label="domain"))
+        if d.get("probe"):
+            handles.append(Line2D([], [], ls="none", marker="x", color=PROBE_COLOUR,
+                                  label=f"gauges: {len(d['probe'])}"))
         labels = [h.get_label() for h in handles]
         ax.legend(handles=handles, fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0),
                   borderaxespad=0, frameon=False)

@@ -62,6 +62,9 @@ def test_preview_legend_counts():
     assert any(l.startswith("water: 1152") for l in labels)
     nw, nd = int((lay.particles.kind == WALL).sum()), int((lay.particles.kind == DUMMY).sum())
     assert f"wall: {nw}" in labels and f"dummy: {nd}" in labels and nw > 100 and nd > 2 * nw
+    assert "gauges: 3" in labels            # the case's [[probe]] tables, drawn where they measure
+    names = {t.get_text().strip() for t in ax.texts}
+    assert {"p_right_wall", "level_left_wall", "level_middle"} <= names
 
 
 def test_preview_bad_case(tmp_path):
