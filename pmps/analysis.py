@@ -175,3 +175,23 @@ def sessile_drop_angle(position, l0, wall_y=0.0, skip_layers=2, bins=None):
     half = np.sqrt(R * R - h * h) if R > abs(h) else np.nan
     return {"theta": theta, "R": R, "xc": xc, "h": h, "left": xc - half, "right": xc + half,
             "outline": p[outer]}
+
+
+def fit_damped_oscillation(t, x, period_guess):
+    """Least-squares fit x ~ c + a exp(-d (t - t0)) cos(2 pi t / T + phi) over a grid of periods
+    (0.7 to 1.3 times the guess) and decay rates d (0 to 2/guess); returns (T [s], a, d [1/s],
+    rms residual). For a signal much cleaner than its amplitude, e.g. a centre of mass."""
+    t = np.asarray(t, float)
+    x = np.asarray(x, float)
+    best = None
+    for d in np.linspace(0.0, 2.0 / period_guess, 21):
+        e = np.exp(-d * (t - t[0]))
+        for T in np.linspace(0.7, 1.3, 601) * period_guess:
+            w = 2 * np.pi / T
+            M = np.column_stack([e * np.cos(w * t), e * np.sin(w * t), np.ones_like(t)])
+            c = np.linalg.lstsq(M, x, rcond=None)[0]
+            r = float(((M @ c - x) ** 2).sum())
+            if best is None or r < best[0]:
+                best = (r, T, float(np.hypot(c[0], c[1])), d)
+    r, T, a, d = best
+    return T, a, d, (r / len(t)) ** 0.5

@@ -219,6 +219,12 @@ SCHEMA = {
     }),
     "physics": Table({
         "gravity": Key("vec2", [0.0, -9.81], None, "m/s^2", "gravitational acceleration"),
+        "tank_amplitude": Key("float", 0.0, non_negative, "m",
+                              "the tank moves sideways, x = A (1 - cos(2 pi t / T)), starting and "
+                              "ending at rest; the run is in the tank's frame, where this adds "
+                              "-A (2 pi / T)^2 cos(2 pi t / T) to gravity's x component (sloshing)"),
+        "tank_period": Key("float", 1.0, positive, "s", "period T of the tank's motion"),
+        "tank_cycles": Key("int", 0, at_least(0), "", "periods of the tank's motion, then it stays at rest; 0: for ever"),
     }),
     "method": Table({
         "re_number_density": Key("float", 2.1, positive, "l0", "interaction radius of the number density"),

@@ -65,7 +65,10 @@ class Simulation:
         self.collision_distance = m["collision_distance"] * l0
         self.restitution = m["restitution"]
         self.clip_negative = m.get("clip_negative_pressure", True)
-        self.gravity = np.asarray(d["physics"]["gravity"], float)
+        ph = d["physics"]
+        self.gravity = np.asarray(ph["gravity"], float)
+        self.tank_amplitude, self.tank_period = ph["tank_amplitude"], ph["tank_period"]
+        self.tank_cycles = ph["tank_cycles"]
         t = d["time"]
         self.courant, self.dt_max, self.end_time = t["courant"], t["dt_max"], t["end"]
 
@@ -267,7 +270,8 @@ class Simulation:
         acc = np.zeros((self.n_local, 2))
         K.viscosity_and_gravity(pos, vel, L["kind"], L["slip"], L["density"], L["viscosity"], c,
                                 self.start, self.end, self.indices, self.re_lap,
-                                2 * self.dim / (self.lambda0 * self.n0_lap), self.gravity, acc)
+                                2 * self.dim / (self.lambda0 * self.n0_lap),
+                                self.body_force(self.time + 0.5 * dt), acc)
         self.surface_tension(acc)
         K.predict(pos, vel, acc, L["kind"], c, dt)
         self._update_ghosts("position", "velocity")
@@ -304,6 +308,17 @@ class Simulation:
         self.timers["neighbours"] += t_skin + _t.perf_counter() - t_end
         self._number_density_now()
         return pressure
+
+    def body_force(self, t):
+        """Gravity plus, when the tank moves (physics.tank_amplitude), the inertial force of its
+        frame: the tank at x = A (1 - cos w t) accelerates at A w^2 cos w t, so the fluid in its
+        frame feels -A w^2 cos w t along x (at the step's midpoint time t) [m/s^2]."""
+        if self.tank_amplitude == 0.0:
+            return self.gravity
+        w = 2.0 * math.pi / self.tank_period
+        if self.tank_cycles and t >= self.tank_cycles * self.tank_period:
+            return self.gravity
+        return self.gravity + np.array([-self.tank_amplitude * w * w * math.cos(w * t), 0.0])
 
     def surface_tension(self, acc):
         """Add the surface-tension acceleration of fluid centres to acc (method.surface_tension_model).

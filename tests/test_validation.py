@@ -160,3 +160,63 @@ def test_hydrostatic_gauges(hydrostatic, results_dir):
         probe = g.values[spec["name"]][at_frames]
         again = [_probe_from_frame(spec, l0, n0, r, k) for k in range(len(r.time))]
         assert np.allclose(probe, again, rtol=1e-12, atol=1e-9), spec["name"]
+
+
+def sloshing_period(L, h):
+    """First natural period of a rectangular tank (linear theory; Lamb 1932, art. 257):
+    w1^2 = g (pi/L) tanh(pi h/L) [s]."""
+    k = np.pi / L
+    return 2 * np.pi / np.sqrt(G * k * np.tanh(k * h))
+
+
+@pytest.fixture(scope="module")
+def sloshing(tmp_path_factory):
+    """cases/sloshing.toml: one period of sideways motion, then free sloshing to 4 s (2 ranks)."""
+    out = tmp_path_factory.mktemp("slosh") / "sloshing.h5"
+    run_pmps(["run", "cases/sloshing.toml", "--out", out, "--quiet"], np=2, timeout=900)
+    return read_frames(out, fields=["position", "active"])
+
+
+@pytest.mark.validation
+def test_sloshing_first_mode_period(sloshing, results_dir):
+    """After the forcing the water sloshes at the tank's first natural period. The centre of
+    mass averages the particles' noise (in the still tank it wanders by 0.1-0.25 mm); a damped
+    sinusoid fitted to it over 0.82-4 s gives the period. Measured: -1.6 % (2 ranks, A = 2 and
+    4 mm), -2.7 % (1 rank, 4 mm), -3.0 % (6 mm, where the softening of a finite amplitude adds):
+    the bound is 4 %. MPS damps the mode by 4-6 % of critical; the laminar boundary layers of
+    water in a tank this size would give a few tenths of a percent."""
+    from pmps.analysis import fit_damped_oscillation
+    r = sloshing
+    fluid = r.kind == 0
+    assert r.active[:, fluid].all()
+    x_cm = r.position[:, fluid, 0].mean(axis=1)
+    free = r.time > 0.82
+    T1 = sloshing_period(0.5, 0.3)
+    T, a, decay, rms = fit_damped_oscillation(r.time[free], x_cm[free], T1)
+    zeta = decay / (2 * np.pi / T)
+    write_report(results_dir, "sloshing.md",
+                 f"sloshing, first mode: period {T:.4f} s against linear theory {T1:.4f} s "
+                 f"({T / T1 - 1:+.2%}); centre-of-mass amplitude {a * 1e3:.2f} mm, decay "
+                 f"{decay:.2f} 1/s (damping ratio {zeta:.1%}), fit residual {rms * 1e3:.3f} mm")
+    assert rms < 0.1 * a                       # a clean oscillation, not noise
+    assert abs(T / T1 - 1) < 0.04
+    assert 0.0 < zeta < 0.15
+
+
+def test_tank_motion_body_force():
+    """The tank at x = A (1 - cos w t) accelerates at A w^2 cos w t: in its frame the fluid
+    feels minus that along x, and nothing once its cycles are over."""
+    from pmps.case import load_case
+    from pmps.geometry import build_particles
+    from pmps.solver import Simulation
+    from mpi4py import MPI
+    from pmps.petsc import init
+    init([])
+    case = load_case(ROOT / "cases" / "sloshing.toml", ["physics.tank_cycles=2"])
+    sim = Simulation(case, build_particles(case), MPI.COMM_SELF)
+    A, T = 0.004, 0.82
+    w = 2 * np.pi / T
+    for t, expect in ((0.0, -A * w * w), (T / 4, 0.0), (T / 2, A * w * w), (1.5 * T, A * w * w),
+                      (2 * T + 1e-9, 0.0), (10.0, 0.0)):
+        f = sim.body_force(t)
+        assert f[0] == pytest.approx(expect, abs=1e-12) and f[1] == -G
