@@ -141,13 +141,12 @@ def cmd_run(argv):
         case = load_case(args.case, args.set)
     end = float(case.data["time"]["end"] if args.end_time is None else args.end_time)
     if args.restart is not None:
-        from .restart import check_restart, last_frame_time
-        check_restart(args.restart, case)   # before PETSc: a bad file is one line, nothing else
-        t = last_frame_time(args.restart)
-        if t is not None and t >= end * (1 - 1e-12):
+        from .restart import check_restart, nothing_to_do
+        # before PETSc: a bad file is one line, a finished run one message, nothing else
+        done = nothing_to_do(args.restart, check_restart(args.restart, case), end)
+        if done:
             if _rank() == 0:
-                print(f"pmps: {args.restart} already reaches t = {t:.6g} s (end {end:g} s); "
-                      "nothing to do (--end-time continues it further)", flush=True)
+                print(done, flush=True)
             return 0
     from .petsc import init
     solver_opts = case.data["solver"]["options"].split()

@@ -244,7 +244,8 @@ class FrameWriter:
         lists of numbers or strings; dicts are stored as JSON text. Rank 0's attrs are used.
         append=True (a restart): the file exists and further frames follow its complete ones;
         an unfinished frame after them is dropped, `attrs` are added to the root attributes
-        (the original ones stay unless named), and the file's own fields are written.
+        (the original ones stay unless named), and the file's own fields are written (`fields`
+        is ignored; `self.fields` says which).
         probes: name -> attributes (quantity, units, ...) of the time series in /probes, or None.
         """
         h5py = _h5py()
@@ -327,10 +328,10 @@ class FrameWriter:
     def _open_frames(self, attrs):
         f = self.file
         n = int(f.attrs.get("n_particles", -1))
-        present = tuple(k for k in f["frames"] if k not in ("time", "step"))
-        if n != self.n or set(present) != set(self.fields):
-            raise ValueError(f"{self.path}: cannot append {self.n} particles with fields "
-                             f"{list(self.fields)} to a file of {n} with {list(present)}")
+        if n != self.n:
+            raise ValueError(f"{self.path}: cannot append {self.n} particles to a file of {n}")
+        # the frames go on with the fields the file has
+        self.fields = tuple(k for k in f["frames"] if k not in ("time", "step"))
         for key, value in attrs.items():
             f.attrs[key] = _attr_value(value)
         self.attrs = {k: _decode_attr(v) for k, v in f.attrs.items()}

@@ -90,11 +90,6 @@ def _block_outline(block):
 PROBE_COLOUR = "#d62728"
 
 
-def plt_circle(centre, radius):
-    from matplotlib.patches import Circle
-    return Circle(centre, radius, fill=False, lw=0.8, color=PROBE_COLOUR)
-
-
 def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
     """Draw the particles of layout (geometry.Layout) on ax, to scale.
 
@@ -103,7 +98,7 @@ def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
     """
     from matplotlib.collections import EllipseCollection
     from matplotlib.lines import Line2D
-    from matplotlib.patches import Patch
+    from matplotlib.patches import Circle, Patch
 
     ps = layout.particles
     l0 = case.spacing
@@ -171,7 +166,8 @@ def draw_layout(ax, case, layout, selected=None, dimensions=True, legend=True):
     for pr in d.get("probe", []):
         px, py = pr["position"]
         if pr["quantity"] == "pressure":
-            ax.add_patch(plt_circle((px, py), pr["radius"] * l0))
+            ax.add_patch(Circle((px, py), pr["radius"] * l0, fill=False, lw=0.8,
+                                color=PROBE_COLOUR))
         else:
             ax.plot([px, px], [py, yu], lw=0.8, ls="-.", color=PROBE_COLOUR)
         ax.plot([px], [py], marker="x", ms=5, color=PROBE_COLOUR)

@@ -23,12 +23,12 @@ UNITS = {"pressure": "Pa", "water_level": "m"}
 class Probes:
     def __init__(self, case, sim):
         d = case.data
-        self.specs = list(d["probe"])
-        self.names = [p["name"] for p in self.specs]
-        self.quantities = [p["quantity"] for p in self.specs]
-        self.position = np.array([p["position"] for p in self.specs], float).reshape(-1, 2)
+        specs = d["probe"]
+        self.names = [p["name"] for p in specs]
+        self.quantities = [p["quantity"] for p in specs]
+        self.position = np.array([p["position"] for p in specs], float).reshape(-1, 2)
         self.is_level = np.array([q == "water_level" for q in self.quantities], np.bool_)
-        self.radius = np.array([p["radius"] * sim.l0 for p in self.specs], float)
+        self.radius = np.array([p["radius"] * sim.l0 for p in specs], float)
         self.interval = float(d["output"]["probe_interval"])
         self.l0 = sim.l0
         self.n_min = 0.5 * sim.n0

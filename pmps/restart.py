@@ -41,29 +41,11 @@ def stored_petsc_options(path):
     return [w for w in words if w != "-options_left"]
 
 
-def stored_fields(path):
-    """The per-particle frame fields of a pmps output file, in the file's order."""
-    import h5py
-    with h5py.File(path, "r") as f:
-        return tuple(k for k in f["frames"] if k not in ("time", "step"))
-
-
-def last_frame_time(path):
-    """Time [s] of the last complete frame of a pmps output file (None if it has none)."""
-    import h5py
-    _root_attrs(path)
-    try:
-        with h5py.File(path, "r") as f:
-            t = f["frames/time"]
-            return float(t[len(t) - 1]) if len(t) else None
-    except (KeyError, OSError):
-        return None
-
-
 def check_restart(path, case):
     """What a restart needs of `path`, read from its metadata alone (every rank may call it,
     before PETSc starts): complete frames with the state's fields, the per-particle constants,
-    and the case's spacing and fluids. Raises PmpsError naming the file and what is missing."""
+    and the case's spacing and fluids. Raises PmpsError naming the file and what is missing.
+    Returns the time [s] of the last complete frame, where the restart goes on from."""
     import h5py
     from .output import RESTART_FIELDS
     attrs = _root_attrs(path)
@@ -79,11 +61,21 @@ def check_restart(path, case):
                                 f"fields were {stored}; a restart needs {list(RESTART_FIELDS)})")
         if len(g["time"]) == 0:
             raise PmpsError(f"{path}: cannot restart: it holds no complete frame")
+        last = float(g["time"][len(g["time"]) - 1])
         for name in ("slip", "piston"):
             if name not in f["particles"]:
                 raise PmpsError(f"{path}: cannot restart: it has no /particles/{name} (written by "
                                 "a pmps older than restarts)")
     _check_fits(path, attrs, case)
+    return last
+
+
+def nothing_to_do(path, time, end):
+    """The message when a restart from `time` has nothing to do before `end` [s], else None."""
+    if time < end * (1 - 1e-12):
+        return None
+    return (f"pmps: {path} already reaches t = {time:.6g} s (end {end:g} s); nothing to do "
+            "(--end-time continues it further)")
 
 
 def load_restart(path, comm, case):
@@ -109,7 +101,7 @@ def load_restart(path, comm, case):
         slip=blk.slip.astype(np.bool_), piston=blk.piston.astype(np.int16),
         fluid_names=list(case.fluid_names),
         gid=np.arange(blk.start, blk.stop, dtype=np.int64))
-    state = SimpleNamespace(time=blk.time, step=blk.step, frame=blk.frame,
+    state = SimpleNamespace(time=blk.time, step=blk.step,
                             pressure=np.asarray(blk.pressure, np.float64),
                             active=np.asarray(blk.active, np.bool_))
     return particles, state

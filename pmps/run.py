@@ -49,21 +49,19 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
     }
     append = False
     if restart is not None:
-        from .restart import previous_restarts, restart_record
+        from .restart import nothing_to_do, previous_restarts, restart_record
         append = os.path.realpath(out_path) == os.path.realpath(restart)
         record = restart_record(restart, state, case, petsc_options, comm.size, __version__)
         restarts = json.dumps((previous_restarts(restart) if append else []) + [record])
         if append:
             # the file keeps its first run's attributes and fields; the continuation is recorded
-            from .restart import stored_fields
             attrs = {"restarts": restarts}
-            fields = stored_fields(restart)
         else:
             attrs["restarts"] = restarts
-    if restart is not None and sim.time >= end * (1 - 1e-12):
+    done = restart is not None and nothing_to_do(restart, sim.time, end)
+    if done:
         if progress and comm.rank == 0:
-            print(f"pmps: {restart} already reaches t = {sim.time:.6g} s (end {end:g} s); "
-                  "nothing to do (--end-time continues it further)", flush=True)
+            print(done, flush=True)
         return sim
     from .probes import Probes
     probes = Probes(case, sim)
@@ -79,7 +77,7 @@ def run_case(case, comm, out_path, petsc_options="", end_time=None, progress=Tru
         o = sim.owned
         output_event.begin()
         writer.write_probes(*probes.take())   # the samples up to this frame, before it
-        writer.write_frame(sim.time, sim.step_count, o["gid"], {f: o[f] for f in fields})
+        writer.write_frame(sim.time, sim.step_count, o["gid"], {f: o[f] for f in writer.fields})
         output_event.end()
 
     if append:

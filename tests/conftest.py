@@ -31,6 +31,16 @@ def run_pmps(args, np=1, timeout=600, check=True):
     return r
 
 
+def assert_one_error_line(r, expect, code=2):
+    """A user error as pmps reports it: exit code `code`, one line on stderr (from one rank)
+    starting "pmps: error:" and naming `expect`, no traceback."""
+    assert r.returncode == code, r.stdout + r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1, r.stderr
+    assert lines[0].startswith("pmps: error:") and expect in lines[0], lines[0]
+    assert "Traceback" not in r.stderr + r.stdout
+
+
 @pytest.fixture(scope="session")
 def results_dir():
     d = ROOT / "results" / "tests"

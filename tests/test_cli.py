@@ -2,7 +2,7 @@
 import h5py
 import pytest
 
-from conftest import run_pmps
+from conftest import assert_one_error_line, run_pmps
 
 
 @pytest.mark.parametrize("args, expect", [
@@ -12,12 +12,7 @@ from conftest import run_pmps
     (["run", "cases/dam_break.toml", "--bogus"], "--bogus"),
 ])
 def test_bad_input_one_message_exit_2_on_two_ranks(args, expect):
-    r = run_pmps(args, np=2, timeout=120, check=False)
-    assert r.returncode == 2
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, r.stderr          # one message, from one rank
-    assert lines[0].startswith("pmps: error:") and expect in lines[0]
-    assert "Traceback" not in r.stderr + r.stdout
+    assert_one_error_line(run_pmps(args, np=2, timeout=120, check=False), expect)
 
 
 def test_petsc_options_reach_petsc_and_are_stored(tmp_path):

@@ -14,7 +14,7 @@ import h5py
 import numpy as np
 import pytest
 
-from conftest import PYTHON, ROOT, pmps_env, run_pmps
+from conftest import PYTHON, ROOT, assert_one_error_line, pmps_env, run_pmps
 
 CASE = "cases/dam_break.toml"
 SETS = ["--set", "output.interval=0.02"]
@@ -170,12 +170,7 @@ def _bad_restart(tmp_path, kind):
 @pytest.mark.parametrize("kind", ["missing", "fields", "spacing", "not_hdf5"])
 def test_bad_restart_one_message_exit_2_on_two_ranks(tmp_path, kind):
     args, expect = _bad_restart(tmp_path, kind)
-    r = run_pmps(args, np=2, timeout=120, check=False)
-    assert r.returncode == 2, r.stdout + r.stderr
-    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(lines) == 1, r.stderr
-    assert lines[0].startswith("pmps: error:") and expect in lines[0]
-    assert "Traceback" not in r.stderr + r.stdout
+    assert_one_error_line(run_pmps(args, np=2, timeout=120, check=False), expect)
 
 
 def test_sigterm_writes_the_state_stops_and_the_run_continues(tmp_path):
