@@ -17,6 +17,7 @@ import numpy as np
 from pmps.core.vector import space
 from pmps.core.lattice import ball_volume, ideal_lattice_constants, lattice_distances
 from pmps.core.neighbours import NeighbourList
+from pmps.core.memory import release_freed_memory
 from pmps.core.particles import DUMMY, FLUID
 from pmps.core.timing import Phases
 from pmps.parallel.decomposition import SlabDecomposition
@@ -268,6 +269,7 @@ class Simulation:
             self.step_count += 1
         self._prepare()
         self._number_density_now()
+        release_freed_memory(self.n_local)
         return pressure
 
     def time_step_size(self, t_target=math.inf):

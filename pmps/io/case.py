@@ -113,7 +113,9 @@ SCHEMA = {
         "re_number_density": Key("float", 2.1, positive, "l0", "interaction radius of the number density"),
         "re_gradient": Key("float", 1.5, positive, "l0",
                            "interaction radius of the gradient and divergence (<= 1.54: a square lattice is shear-stable)"),
-        "re_laplacian": Key("float", 3.1, positive, "l0", "interaction radius of the Laplacian (K&O 1996: 4.0)"),
+        "re_laplacian": Key("float", PerDimension(((2, 3.1), (3, 2.1))), positive, "l0",
+                            "interaction radius of the Laplacian (K&O 1996: 4.0); 3.1 in 2D, 2.1 in 3D "
+                            "(docs/validation.md, radii in 3D)"),
         "compressibility": Key("float", 1.0e-8, non_negative, "1/Pa", "artificial compressibility of the PPE"),
         "clip_negative_pressure": Key("bool", True, None, "",
                                       "negative pressures from the PPE are set to 0 (a liquid does not sustain tension here)"),

@@ -78,7 +78,8 @@ def at(ps, x, y, z):
 # boxes, layers, ids
 # ----------------------------------------------------------------------------------------------
 def test_box_counts_positions_and_order():
-    lay = build_layout(case_of(box_tank()))
+    # at re_laplacian = 3.1 the solids keep 4 layers (1 wall + 3 dummy), the tank's drawn thickness
+    lay = build_layout(case_of(box_tank(method="re_laplacian = 3.1")))
     ps = lay.particles
     assert ps.position.shape[1] == 3 and ps.velocity.shape == ps.position.shape
     assert lay.block_counts == [10 * 10 * 5]
@@ -95,14 +96,18 @@ def test_box_counts_positions_and_order():
     assert np.all(ps.velocity == 0) and np.all(ps.slip == 0)
 
 
-def test_wall_and_dummy_layers_around_the_tank():
-    ps = build_particles(case_of(box_tank()))
-    # under the middle of the floor: one wall layer, then three dummy layers, nothing deeper
-    kinds = [ps.kind[at(ps, 0.15, 0.09, z)] for z in (-0.01, -0.03, -0.05, -0.07)]
-    assert kinds == [WALL, DUMMY, DUMMY, DUMMY]
-    assert at(ps, 0.15, 0.09, -0.09) is None
+@pytest.mark.parametrize("re, layers", [(2.1, 3), (3.1, 4)])
+def test_wall_and_dummy_layers_around_the_tank(re, layers):
+    """1 wall layer and max(2, ceil(re) - 1) dummy layers: 3 layers at the 3D default (2.1 l0),
+    4 at 3.1 l0."""
+    ps = build_particles(case_of(box_tank(method=f"re_laplacian = {re}")))
+    # under the middle of the floor: one wall layer, then the dummy layers, nothing deeper
+    depths = [-0.01 - 0.02 * k for k in range(layers)]
+    kinds = [ps.kind[at(ps, 0.15, 0.09, z)] for z in depths]
+    assert kinds == [WALL] + [DUMMY] * (layers - 1)
+    assert at(ps, 0.15, 0.09, depths[-1] - 0.02) is None
     # the edges and corners where walls meet are filled: a corner of the floor is a dummy
-    assert ps.kind[at(ps, -0.07, -0.07, -0.07)] == DUMMY
+    assert ps.kind[at(ps, depths[-1], depths[-1], depths[-1])] == DUMMY
     assert ps.kind[at(ps, -0.01, -0.01, -0.01)] == WALL
     # the wall's top row faces the wetted air above the tank
     assert ps.kind[at(ps, -0.07, 0.09, 0.19)] == WALL
@@ -184,7 +189,7 @@ def test_box_obstacle_inside_the_tank():
     l0 = 0.01
     text = box_tank(l0, fluid=((0.0, 0.0, 0.0), (0.3, 1.0, 0.3)), inner=(1.2, 1.0, 0.5), t=0.04,
                     extra="\n[[wall]]\norigin = [0.66, 0.295, 0.0]\nsize = [0.161, 0.403, 0.161]\n")
-    lay = build_layout(case_of(text))
+    lay = build_layout(case_of(text, overrides=["method.re_laplacian=3.1"]))   # 4 layers
     ps = lay.particles
     mine = lay.owner == 5
     pos = ps.position[mine]
@@ -249,9 +254,9 @@ def test_not_enclosed_in_3d():
 
 def test_thin_wall_in_3d():
     msg = build_error(box_tank(t=0.04))
-    assert "too thin where fluid can reach it: it must hold 1 wall + 3 dummy layers, so it must be " \
-           "at least 4 spacings = 0.08 m thick" in msg
-    msg = build_error(box_tank(t=0.06))
+    assert "too thin where fluid can reach it: it must hold 1 wall + 2 dummy layers, so it must be " \
+           "at least 3 spacings = 0.06 m thick" in msg
+    msg = build_error(box_tank(t=0.06, method="re_laplacian = 3.1"))
     assert "at least 4 spacings" in msg and "wall." in msg
 
 
@@ -284,6 +289,16 @@ def test_vectors_follow_the_dimension_and_defaults_too():
     assert "angle" not in case["wall"][0] and "corner_radius" not in case["fluid_block"][0]
     assert case["wall"][0]["shape"] == "box"
     assert case_from_text(case.text, "again.toml").data == case.data
+
+
+def test_laplacian_radius_follows_the_dimension_unless_given():
+    """2.1 l0 in 3D (docs/validation.md, radii in 3D), 3.1 l0 in 2D; a given value wins, and the
+    walls' layers follow the largest radius: 1 wall + 2 dummy in 3D, 1 + 3 at 3.1 l0."""
+    case = case_of(box_tank())
+    assert case["method"]["re_laplacian"] == 2.1 and case.dummy_layers == 2
+    wide = case_of(box_tank(), overrides=["method.re_laplacian=3.1"])
+    assert wide["method"]["re_laplacian"] == 3.1 and wide.dummy_layers == 3
+    assert case_from_text(case.text, "again.toml")["method"]["re_laplacian"] == 2.1
 
 
 @pytest.mark.parametrize("old, new, key, expect", [

@@ -31,11 +31,13 @@ def test_info_of_a_3d_case(capsys):
     assert main(["info", str(STILL)]) == 0
     out = capsys.readouterr().out
     assert "(3D, spacing l0 = 0.02 m)" in out
-    assert "particles: 8926 = 2250 fluid" in out
+    assert "particles: 7077 = 2250 fluid" in out
     assert "gravity [0.0, 0.0, -9.81]" in out
-    # the cubic lattice: 32 neighbours within 2.1 l0, 122 within 3.1 l0
-    assert "n0 = 14.4186" in out and "32 neighbours on the cubic lattice" in out
-    assert "122 neighbours on the cubic lattice" in out
+    # the cubic lattice: 32 neighbours within 2.1 l0 (number density and, in 3D, the Laplacian)
+    assert "re_laplacian = 2.1 l0 = 0.042 m: n0 = 14.4186" in out
+    assert "32 neighbours on the cubic lattice" in out
+    assert main(["info", str(STILL), "--set", "method.re_laplacian=3.1"]) == 0
+    assert "122 neighbours on the cubic lattice" in capsys.readouterr().out
 
 
 @pytest.mark.parametrize("cut", [None, "y=0.15", "z=0.05"])
@@ -46,7 +48,7 @@ def test_preview_of_a_3d_case(tmp_path, capsys, cut):
     img = read_png(out)
     assert img.shape[1] == 480 and img[..., :3].std() > 0.05
     assert has_colour(img, FLUID_COLOURS[0])
-    assert "8926 particles" in capsys.readouterr().out
+    assert "7077 particles" in capsys.readouterr().out
 
 
 def test_preview_cut_errors(tmp_path):

@@ -10,8 +10,9 @@ of the recorded one, so that its error stays within |measured| + half-width, the
 docs/validation.md tabulates. Every value a run gives is also written to
 results/tests/figures_ranks{N}.json; after a deliberate change of the physics,
 
-    python3 tests/validation/figures.py --update      (after ./run.sh test tests/validation
-                                                       and the same with PMPS_VALIDATION_RANKS=1)
+    python3 tests/validation/figures.py --update      (after PMPS_FIGURES=record ./run.sh test
+                                                       tests/validation and the same with
+                                                       PMPS_VALIDATION_RANKS=1)
 
 writes them into figures.toml and prints the table for docs/validation.md; say why in
 CHANGELOG.md. `python3 tests/validation/figures.py` prints the table alone.
@@ -26,6 +27,9 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 FILE = HERE / "figures.toml"
 RANKS = int(os.environ.get("PMPS_VALIDATION_RANKS", "2"))
+# PMPS_FIGURES=record: record every figure, assert none (the run before --update, after a
+# deliberate change: a test's first figure out of its band would stop it before its others)
+RECORD_ONLY = os.environ.get("PMPS_FIGURES", "") == "record"
 
 
 def load():
@@ -48,7 +52,7 @@ def _record(name, value):
 def band(name, value):
     """Record the figure; on 2 ranks assert that it lies in its band."""
     _record(name, value)
-    if RANKS != 2:
+    if RANKS != 2 or RECORD_ONLY:
         return
     f = load()[name]
     w = half_width(f)

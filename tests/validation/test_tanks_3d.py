@@ -163,7 +163,8 @@ def test_sloshing_3d_first_mode_period(sloshing_3d, results_dir):
     """After the forcing the water sloshes at the tank's first longitudinal period, the 2D tank's
     (linear theory: the mode does not depend on the width). A damped sinusoid fitted to the
     centre of mass along x over 0.82-3.5 s gives the period and the damping ratio; the level
-    gauges at the two end walls swing in opposition. Figures and bands: docs/validation.md."""
+    gauges at the two end walls swing in opposition, each with the centre of mass. Figures and
+    bands: docs/validation.md."""
     from pmps.post.analysis import fit_damped_oscillation, sloshing_period
     r = sloshing_3d
     l0 = r.attrs["l0"]
@@ -180,6 +181,11 @@ def test_sloshing_3d_first_mode_period(sloshing_3d, results_dir):
     after = g.time > 0.82
     left, right = (g.values[n][after] - g.values[n][after].mean()
                    for n in ("level_left", "level_right"))
+    # the first mode raises one end as it lowers the other, in step with the centre of mass;
+    # each gauge also carries motion of its own (higher modes, single particles at L/l0 = 20), so
+    # each is held against the centre of mass rather than the two against each other
+    x_at_gauge = np.interp(g.time[after], r.time, x_cm)
+    follow = [float(np.corrcoef(level, x_at_gauge)[0, 1]) for level in (left, right)]
     swing = float(np.corrcoef(left, right)[0, 1])
     write_report(results_dir, "sloshing_3d.md",
                  f"3D sloshing (l0 = {l0} m, {fluid.sum()} fluid particles, {r.wall:.0f} s wall "
@@ -187,11 +193,12 @@ def test_sloshing_3d_first_mode_period(sloshing_3d, results_dir):
                  f"linear theory {T1:.4f} s ({T / T1 - 1:+.2%}); centre-of-mass amplitude "
                  f"{a * 1e3:.2f} mm, decay {decay:.2f} 1/s (damping ratio {zeta:.1%}), fit residual "
                  f"{rms * 1e3:.3f} mm; end-wall levels: ranges {np.ptp(left) * 1e3:.1f} and "
-                 f"{np.ptp(right) * 1e3:.1f} mm, correlation {swing:+.2f}")
+                 f"{np.ptp(right) * 1e3:.1f} mm, correlation with the centre of mass "
+                 f"{follow[0]:+.2f} and {follow[1]:+.2f}, with each other {swing:+.2f}")
     assert rms < 0.1 * a                                   # a clean oscillation, not noise
     band("sloshing_3d_period", T / T1 - 1)
     assert 0.0 < zeta < 0.15
-    assert swing < -0.5                                    # the end walls' levels in opposition
+    assert follow[0] < -0.5 and follow[1] > 0.5            # the end walls' levels in opposition
 
 
 @pytest.mark.slow

@@ -106,6 +106,9 @@ class PressureSolver:
         self.total_iterations += self.iterations
         p = x.getArray().copy()
         rnorm = self.ksp.getResidualNorm()
+        # the KSP lets go of this step's matrices and the preconditioner built on them (BoomerAMG's
+        # hierarchy): the next step's are assembled beside nothing but the list
+        self.ksp.reset()
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
         if reason < 0:
