@@ -106,15 +106,19 @@ class PressureSolver:
         self.total_iterations += self.iterations
         p = x.getArray().copy()
         rnorm = self.ksp.getResidualNorm()
-        # the KSP lets go of this step's matrices and the preconditioner built on them (BoomerAMG's
-        # hierarchy): the next step's are assembled beside nothing but the list
-        self.ksp.reset()
+        self.release()
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
         if reason < 0:
             raise SolverError(f"pressure solve did not converge: KSP reason {_reason_name(reason)} "
                               f"after {self.iterations} iterations, residual norm {rnorm:.3e}")
         return p
+
+    def release(self):
+        """Let the KSP go of this step's matrices and the preconditioner built on them
+        (BoomerAMG's hierarchy), so that the next step's are assembled beside nothing but the
+        neighbour list; every step builds its preconditioner anew anyway."""
+        self.ksp.reset()
 
     def _matrix(self, csr, m, n_global, first_row):
         """An AIJ matrix on the run's communicator over these rows. PETSc uses the arrays in
