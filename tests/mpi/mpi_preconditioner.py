@@ -28,7 +28,7 @@ comm = MPI.COMM_WORLD
 sim = Simulation(case, build_local_particles(case, comm), comm)
 # keep the last step's operators and preconditioner set up (a run lets go of them after each solve)
 sim.pressure_solver = PressureSolver(comm)
-sim.pressure_solver.release = lambda: None
+sim.pressure_solver.release = lambda n_global: None
 for _ in range(3):
     sim.advance(1.0)
 ksp = sim.pressure_solver.ksp

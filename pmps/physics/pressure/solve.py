@@ -30,6 +30,9 @@ SMALL_SYSTEM = 5000
 # symmetric (CG needs that), and the l1 variant converges also across ranks (Baker, Falgout,
 # Kolev & Yang 2011, SIAM J. Sci. Comput. 33:2864). hypre's default, a symmetric sweep both
 # ways, costs twice the smoothing for 3 % fewer iterations: 9 % slower a step at 20k particles.
+# systems of at least this many rows let go of their KSP after each solve (PressureSolver.release):
+# a step there takes a tenth of a second or more, and a new KSP costs well under a millisecond
+RELEASE_FROM_ROWS = 50_000
 HYPRE_DEFAULTS = {
     "pc_hypre_type": "boomeramg",
     "pc_hypre_boomeramg_coarsen_type": "HMIS",
@@ -60,6 +63,7 @@ class PressureSolver:
         self.iterations = 0
         self.total_iterations = 0
         self.sparser_pc_matrix = False
+        self.description = ""
         # an empty array of PETSc's integer type: ppe_matrix writes its indices in it
         self.index_like = np.empty(0, PETSc.IntType)
 
@@ -106,7 +110,8 @@ class PressureSolver:
         self.total_iterations += self.iterations
         p = x.getArray().copy()
         rnorm = self.ksp.getResidualNorm()
-        self.release()
+        self.description = self._describe()
+        self.release(n_global)
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
         if reason < 0:
@@ -114,11 +119,15 @@ class PressureSolver:
                               f"after {self.iterations} iterations, residual norm {rnorm:.3e}")
         return p
 
-    def release(self):
-        """Let the KSP go of this step's matrices and the preconditioner built on them
-        (BoomerAMG's hierarchy), so that the next step's are assembled beside nothing but the
-        neighbour list; every step builds its preconditioner anew anyway."""
-        self.ksp.reset()
+    def release(self, n_global):
+        """On a large system, let go of the KSP with this step's matrices and the preconditioner
+        built on them (BoomerAMG's hierarchy), so that the next step's are assembled beside
+        nothing but the neighbour list; every step builds its preconditioner anew anyway, and
+        the next solve makes a new KSP. (KSPReset would keep the KSP, but GAMG in PETSc 3.18
+        then refuses the next step's other row count.)"""
+        if n_global >= RELEASE_FROM_ROWS:
+            self.ksp.destroy()
+            self.ksp = None
 
     def _matrix(self, csr, m, n_global, first_row):
         """An AIJ matrix on the run's communicator over these rows. PETSc uses the arrays in
@@ -173,6 +182,10 @@ class PressureSolver:
         return _default_pc(self.comm.size, n_global)
 
     def describe(self):
+        """The last solve's KSP and PC, e.g. "cg+hypre (on the nearest ring)"."""
+        return self.description if self.ksp is None else self._describe()
+
+    def _describe(self):
         pc = self.ksp.getPC()
         on = " (on the nearest ring)" if self.sparser_pc_matrix else ""
         return f"{self.ksp.getType()}+{pc.getType()}{on}"
