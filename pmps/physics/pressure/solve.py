@@ -110,7 +110,9 @@ class PressureSolver:
         self.total_iterations += self.iterations
         p = x.getArray().copy()
         rnorm = self.ksp.getResidualNorm()
-        self.description = self._describe()
+        pc = self.ksp.getPC()
+        on = " (on the nearest ring)" if self.sparser_pc_matrix else ""
+        self.description = f"{self.ksp.getType()}+{pc.getType()}{on}"
         self.release(n_global)
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
@@ -183,12 +185,7 @@ class PressureSolver:
 
     def describe(self):
         """The last solve's KSP and PC, e.g. "cg+hypre (on the nearest ring)"."""
-        return self.description if self.ksp is None else self._describe()
-
-    def _describe(self):
-        pc = self.ksp.getPC()
-        on = " (on the nearest ring)" if self.sparser_pc_matrix else ""
-        return f"{self.ksp.getType()}+{pc.getType()}{on}"
+        return self.description
 
 
 def _configured_ksp(comm, prefix, pc_type, auto_pc):
