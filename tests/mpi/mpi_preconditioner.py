@@ -21,14 +21,11 @@ init(case.data["solver"]["options"].split())
 from mpi4py import MPI  # noqa: E402
 
 from pmps.parallel.petsc import PETSc  # noqa: E402
-from pmps.physics.pressure.solve import HYPRE_DEFAULTS, PressureSolver  # noqa: E402
+from pmps.physics.pressure.solve import HYPRE_DEFAULTS  # noqa: E402
 from pmps.solver import Simulation  # noqa: E402
 
 comm = MPI.COMM_WORLD
 sim = Simulation(case, build_local_particles(case, comm), comm)
-# keep the last step's operators and preconditioner set up (a run lets go of them after each solve)
-sim.pressure_solver = PressureSolver(comm)
-sim.pressure_solver.release = lambda n_global: None
 for _ in range(3):
     sim.advance(1.0)
 ksp = sim.pressure_solver.ksp

@@ -223,33 +223,3 @@ def test_tuned_settings_follow_the_preconditioner_in_use():
             if name.startswith(("t1_", "t2_")):
                 del opts[name]
 
-
-@pytest.mark.parametrize("pc_type", ["gamg", "hypre", "bjacobi"])
-def test_released_solver_solves_the_next_system_of_another_size(monkeypatch, pc_type):
-    """A large system's solver lets go of its KSP after each solve (PressureSolver.release);
-    the next solve, of another row count as when particles move, gets a new one and solves to
-    its tolerance with each preconditioner family. (KSPReset in its place made GAMG refuse the
-    next row count in the 3D dam break on 2 ranks, which this one-rank test does not reproduce.)"""
-    import pmps.physics.pressure.solve as solve
-    from pmps.parallel.petsc import PETSc, init
-    from mpi4py import MPI
-    init([])
-    monkeypatch.setattr(solve, "RELEASE_FROM_ROWS", 0)
-    opts = PETSc.Options()
-    opts["rel_pc_type"] = pc_type
-    opts["rel_ksp_rtol"] = 1e-12
-    try:
-        s = solve.PressureSolver(MPI.COMM_SELF, options_prefix="rel_")
-        for n in (24, 26, 22):
-            pos = lattice_box(n, n)
-            pos -= pos.mean(axis=0)
-            dirichlet = (np.abs(pos) > (n / 2 - 4) * 0.01).any(axis=1)
-            A, csr, _ = assemble(pos, dirichlet)
-            rows = int((~dirichlet).sum())
-            rhs = np.ones(rows)
-            p = s.solve(csr, None, rhs, np.zeros(rows), rows)
-            assert s.ksp is None and s.describe().startswith(f"cg+{pc_type}")
-            assert np.linalg.norm(A @ p - rhs) <= 1e-10 * np.linalg.norm(rhs)
-    finally:
-        for k in ("rel_pc_type", "rel_ksp_rtol"):
-            del opts[k]

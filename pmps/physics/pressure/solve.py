@@ -30,9 +30,6 @@ SMALL_SYSTEM = 5000
 # symmetric (CG needs that), and the l1 variant converges also across ranks (Baker, Falgout,
 # Kolev & Yang 2011, SIAM J. Sci. Comput. 33:2864). hypre's default, a symmetric sweep both
 # ways, costs twice the smoothing for 3 % fewer iterations: 9 % slower a step at 20k particles.
-# systems of at least this many rows let go of their KSP after each solve (PressureSolver.release):
-# a step there takes a tenth of a second or more, and a new KSP costs well under a millisecond
-RELEASE_FROM_ROWS = 50_000
 HYPRE_DEFAULTS = {
     "pc_hypre_type": "boomeramg",
     "pc_hypre_boomeramg_coarsen_type": "HMIS",
@@ -63,7 +60,6 @@ class PressureSolver:
         self.iterations = 0
         self.total_iterations = 0
         self.sparser_pc_matrix = False
-        self.description = ""
         # an empty array of PETSc's integer type: ppe_matrix writes its indices in it
         self.index_like = np.empty(0, PETSc.IntType)
 
@@ -110,26 +106,12 @@ class PressureSolver:
         self.total_iterations += self.iterations
         p = x.getArray().copy()
         rnorm = self.ksp.getResidualNorm()
-        pc = self.ksp.getPC()
-        on = " (on the nearest ring)" if self.sparser_pc_matrix else ""
-        self.description = f"{self.ksp.getType()}+{pc.getType()}{on}"
-        self.release(n_global)
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
         if reason < 0:
             raise SolverError(f"pressure solve did not converge: KSP reason {_reason_name(reason)} "
                               f"after {self.iterations} iterations, residual norm {rnorm:.3e}")
         return p
-
-    def release(self, n_global):
-        """On a large system, let go of the KSP with this step's matrices and the preconditioner
-        built on them (BoomerAMG's hierarchy), so that the next step's are assembled beside
-        nothing but the neighbour list; every step builds its preconditioner anew anyway, and
-        the next solve makes a new KSP. (KSPReset would keep the KSP, but GAMG in PETSc 3.18
-        then refuses the next step's other row count.)"""
-        if n_global >= RELEASE_FROM_ROWS:
-            self.ksp.destroy()
-            self.ksp = None
 
     def _matrix(self, csr, m, n_global, first_row):
         """An AIJ matrix on the run's communicator over these rows. PETSc uses the arrays in
@@ -184,8 +166,9 @@ class PressureSolver:
         return _default_pc(self.comm.size, n_global)
 
     def describe(self):
-        """The last solve's KSP and PC, e.g. "cg+hypre (on the nearest ring)"."""
-        return self.description
+        pc = self.ksp.getPC()
+        on = " (on the nearest ring)" if self.sparser_pc_matrix else ""
+        return f"{self.ksp.getType()}+{pc.getType()}{on}"
 
 
 def _configured_ksp(comm, prefix, pc_type, auto_pc):
