@@ -56,6 +56,9 @@ def pmps_env():
     env.setdefault("OMPI_ALLOW_RUN_AS_ROOT_CONFIRM", "1")
     env.setdefault("OMPI_MCA_rmaps_base_oversubscribe", "1")
     env.setdefault("OMPI_MCA_btl_vader_single_copy_mechanism", "none")
+    # mpiexec binds rank 0 to core 0 in every job it starts, so runs started side by side
+    # (the sessile drops) would share one core while the other stays idle
+    env.setdefault("OMPI_MCA_hwloc_base_binding_policy", "none")
     env.setdefault("MPLBACKEND", "Agg")
     return env
 
@@ -115,6 +118,98 @@ def assert_one_error_line(r, expect, code=2):
     assert len(lines) == 1, r.stderr
     assert lines[0].startswith("pmps: error:") and expect in lines[0], lines[0]
     assert "Traceback" not in r.stderr + r.stdout
+
+
+class BackgroundRuns:
+    """One-rank `pmps run`s that a fixture needs, started as soon as the session's tests are
+    collected, at the lowest CPU priority (nice 19), at most two at a time, the costliest first.
+    They take the core that the serial parts of the suite leave idle (pytest itself, mpiexec
+    start-ups, one-process tests: about half a core through tests/mpi), and cost the tests in
+    front about 1 % of a core while both cores are busy. A test module declares them as
+    BACKGROUND = {fixture name: {label: (cost, pmps arguments without --out)}}; the fixture
+    calls `background_runs.wait(label)`, which returns the run's output file."""
+
+    def __init__(self):
+        self.dir = None
+        self.queue, self.running, self.done = [], {}, {}
+        self.specs = {}
+
+    def add(self, runs):
+        for label, (cost, args) in runs.items():
+            if label not in self.specs:
+                self.specs[label] = args
+                self.queue.append((cost, label))
+        self.queue.sort(key=lambda c: -c[0])
+        self._start()
+
+    def _start(self):
+        import tempfile
+        while self.queue and len(self.running) < 2:
+            if self.dir is None:
+                self.dir = Path(tempfile.mkdtemp(prefix="pmps-background-"))
+            _, label = self.queue.pop(0)
+            d = self.dir / label
+            d.mkdir()
+            cmd = ["mpiexec", "--quiet", "-n", "1", PYTHON, "-m", "pmps",
+                   *[str(a) for a in self.specs[label]], "--out", str(d / "out.h5")]
+            log = open(d / "log.txt", "w+")
+            proc = subprocess.Popen(cmd, cwd=ROOT, env=pmps_env(), stdout=log,
+                                    stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(19))
+            self.running[label] = (proc, log, d)
+
+    def poll(self):
+        for label, (proc, log, d) in list(self.running.items()):
+            if proc.poll() is not None:
+                log.seek(0)
+                self.done[label] = (proc.returncode, log.read(), d / "out.h5")
+                log.close()
+                del self.running[label]
+        self._start()
+
+    def wait(self, label, timeout=1800):
+        import time
+        if label not in self.specs:
+            raise KeyError(f"{label}: no background run of that name was declared")
+        end = time.monotonic() + timeout
+        while label not in self.done:
+            if time.monotonic() > end:
+                raise AssertionError(f"background run {label} took more than {timeout} s")
+            time.sleep(0.2)
+            self.poll()
+        code, log, out = self.done[label]
+        assert code == 0, f"background run {label} ({' '.join(self.specs[label])}) failed ({code}):\n{log}"
+        return out
+
+    def stop(self):
+        import shutil
+        for proc, log, _ in self.running.values():
+            proc.kill()
+            proc.wait()
+            log.close()
+        self.running.clear()
+        if self.dir is not None:
+            shutil.rmtree(self.dir, ignore_errors=True)
+
+
+BACKGROUND = BackgroundRuns()
+
+
+def pytest_collection_finish(session):
+    """Start the background runs of the fixtures that the selected tests use."""
+    for item in session.items:
+        declared = getattr(getattr(item, "module", None), "BACKGROUND", {})
+        for name in getattr(item, "fixturenames", ()):
+            if name in declared:
+                BACKGROUND.add(declared[name])
+
+
+def pytest_sessionfinish(session):
+    BACKGROUND.stop()
+
+
+@pytest.fixture(scope="session")
+def background_runs():
+    return BACKGROUND
 
 
 @pytest.fixture(scope="session")

@@ -71,6 +71,7 @@ def main(argv):
                  for r in args.ranks.split(",")] if args.sizes
                 else [row + (None,) for row in DEFAULT_ROWS])
     runs = {key: [] for key in plan}
+    total, done, started = max(1, args.repeat) * len(plan), 0, time.time()
     for rep in range(max(1, args.repeat)):
         for size, ranks, t0, live in plan:
             cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
@@ -78,7 +79,8 @@ def main(argv):
             if live:
                 cmd += ["--live", live, "--steps", str(LIVE_STEPS)]
             cmd += petsc
-            print(f"pmps bench: run {rep + 1}:", " ".join(cmd[3:]), flush=True)
+            print(f"pmps bench: run {done + 1} of {total}{_eta(done, total, started)}:",
+                  " ".join(cmd[3:]), flush=True)
             r = subprocess.run(cmd, capture_output=True, text=True)
             if r.returncode != 0:
                 print(r.stdout, r.stderr, file=sys.stderr)
@@ -87,6 +89,7 @@ def main(argv):
             line = [ln for ln in r.stdout.splitlines() if ln.startswith("{")][-1]
             row = json.JSONDecoder().raw_decode(line)[0]
             runs[(size, ranks, t0, live)].append(row)
+            done += 1
             print("  ", _line(row), flush=True)
     rows = []
     for key in plan:
@@ -97,25 +100,43 @@ def main(argv):
         best["measured_utc"] = time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
         rows.append(best)
     out = Path(args.out)
-    if args.live_cost or args.three_d:   # the other rows stay as they were measured
-        old = json.loads(out.with_suffix(".json").read_text()) if out.with_suffix(".json").exists() else []
-        rows = _merged(old, rows, args.live_cost)
-    _write(rows, out, petsc)
+    # every sitting, whole or partial, replaces the rows it measured; the others stay as they were
+    old_json = out.with_suffix(".json")
+    old = json.loads(old_json.read_text()) if old_json.exists() else []
+    _write(_merged(old, rows, _written_date(out)), out, petsc)
     return 0
 
 
-def _merged(old, rows, live_cost):
-    """The table's rows after a partial sitting: the live-view rows replace the old live-view
-    rows; a 3D row replaces the old row of its size and rank count, the other 3D rows keep
-    their own sitting; the 3D rows in order of size, then ranks."""
-    if live_cost:
-        return [r for r in old if not r.get("live")] + rows
-    again = {(r["size"], r["ranks"]) for r in rows}
-    kept = [r for r in old if not (r["size"] in SIZES_3D and (r["size"], r["ranks"]) in again)]
-    order = {s: k for k, s in enumerate(SIZES_3D)}
+def _eta(done, total, started):
+    """', about M min left' once a run has been timed (runs of a sitting take similar times
+    only row by row, so this is rough)"""
+    if done == 0:
+        return ""
+    left = (time.time() - started) / done * (total - done)
+    return f", about {left / 60:.0f} min left" if left >= 90 else f", about {left:.0f} s left"
 
-    def place(r):   # 2D rows first, in their order (a stable sort)
-        return (True, order[r["size"]], r["ranks"]) if r["size"] in SIZES_3D else (False, 0, 0)
+
+def _key(r):
+    return (r["size"], r["ranks"], r.get("from_time_s", 0.0), r.get("live"))
+
+
+def _merged(old, rows, old_date=None):
+    """The table's rows after a sitting: each new row replaces the old row of its size, rank
+    count, flow and live setting; the other old rows keep their own sitting (dated old_date
+    where they carry no date). Order: the 2D rows as in DEFAULT_ROWS (others after them), the
+    3D rows by size, then ranks, the live-view rows last."""
+    again = {_key(r) for r in rows}
+    kept = [dict(r) for r in old if _key(r) not in again]
+    for r in kept:
+        if old_date and "measured_utc" not in r:
+            r["measured_utc"] = old_date
+    default = {(size, ranks, t0): k for k, (size, ranks, t0) in enumerate(DEFAULT_ROWS)}
+    sizes = {s: k for k, s in enumerate(list(SIZES) + list(SIZES_3D))}
+
+    def place(r):
+        k = (r["size"], r["ranks"], r.get("from_time_s", 0.0))
+        return (bool(r.get("live")), r["size"] in SIZES_3D, default.get(k, len(default)),
+                sizes.get(r["size"], len(sizes)), r["ranks"], k[2], str(r.get("live")))
     return sorted(kept + rows, key=place)
 
 
@@ -215,17 +236,22 @@ def _line(r):
             f"CG {r['cg_iterations_per_step']:.1f} it/step; {r['peak_memory_mib_per_rank']:.0f} MiB/rank")
 
 
+def _written_date(out):
+    """The date in an existing table's "written ..." line, or None."""
+    import re
+    m = re.search(r"written (\d{4}-\d\d-\d\d \d\d:\d\d UTC)",
+                  out.read_text() if out.exists() else "")
+    return m.group(1) if m else None
+
+
 def _written(rows, out):
-    """When the main table was measured: its rows' own date, else the one the existing file
-    gives, else now."""
+    """When the main table was last measured: its newest row's date, else the one the existing
+    file gives, else now."""
     dates = [r["measured_utc"] for r in rows
              if not r.get("live") and r["size"] not in SIZES_3D and "measured_utc" in r]
     if dates:
         return max(dates)
-    import re
-    m = re.search(r"written (\d{4}-\d\d-\d\d \d\d:\d\d UTC)",
-                  out.read_text() if out.exists() else "")
-    return m.group(1) if m else time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
+    return _written_date(out) or time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime())
 
 
 def _write(rows, out, petsc):
@@ -245,26 +271,31 @@ def _write(rows, out, petsc):
         f"floor at t = {DEVELOPED:g} s; a step costs more there). The split is the slowest rank's "
         "(neighbours: migration, ghosts and the neighbour list; rest: viscosity, prediction, "
         "collision, number density, gradient). The wall time per simulated second is estimated "
-        "from the Courant-limited time step at u = sqrt(2 g 2a). Each row is the fastest of "
-        f"{len(rows[0]['runs_us_per_particle_step'])} interleaved runs (other work on a shared "
-        "machine only slows a run down); 'all runs' gives their range.", "",
-        "| size | fluid particles | ranks | flow | µs/particle-step | all runs | neighbours "
+        "from the Courant-limited time step at u = sqrt(2 g 2a). Each row is the fastest of its "
+        "runs, interleaved with the other rows of its sitting (other work on a shared machine "
+        "only slows a run down): 'all runs' gives their range, 'runs' their number, 'measured' "
+        "the sitting (a partial sitting, `--sizes`, replaces only its own rows).", "",
+        "| size | fluid particles | ranks | flow | µs/particle-step | all runs | runs | neighbours "
         "| PPE assembly | PPE solve | rest | CG it/step | peak MiB/rank | solver "
-        "| est. wall s per simulated s |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        "| est. wall s per simulated s | measured |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         s = r["split_us_per_particle_step"]
         lines.append(
             f"| {r['size']} | {r['fluid_particles']} | {r['ranks']} | {_flow(r)} "
             f"| {r['us_per_particle_step']:.2f} "
             f"| {min(r['runs_us_per_particle_step']):.2f}–{max(r['runs_us_per_particle_step']):.2f} "
+            f"| {len(r['runs_us_per_particle_step'])} "
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} | {s['rest']:.2f} "
             f"| {r['cg_iterations_per_step']:.1f} | {r['peak_memory_mib_per_rank']:.0f} | {r['solver']} "
-            f"| {r['est_wall_per_simulated_second_s']:.0f} |")
+            f"| {r['est_wall_per_simulated_second_s']:.0f} | {r.get('measured_utc', '?')} |")
     by = {(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows}
 
     def efficiency(one, two):
-        """of the fastest runs, and the range over the repeats taken pairwise"""
+        """of the fastest runs, and the range over the repeats taken pairwise (rows of two
+        sittings are not compared: the machine's speed differs between sittings)"""
+        if one.get("measured_utc") != two.get("measured_utc"):
+            return "not given (the two rows come from different sittings)"
         best = one["us_per_particle_step"] / (2 * two["us_per_particle_step"])
         pairs = [a / (2 * b) for a, b in zip(one["runs_us_per_particle_step"],
                                              two["runs_us_per_particle_step"])]

@@ -104,6 +104,7 @@ def preconditioner_runs(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow   # seven runs: 6 s; test_petsc_options_reach_petsc_and_are_stored stays in --quick
 @pytest.mark.parametrize("name", [*PRECONDITIONERS,
                                   *(pytest.param(n, marks=pytest.mark.slow) for n in SLOW_PRECONDITIONERS)])
 def test_every_preconditioner_gives_the_same_pressure(request, tmp_path, name, gamg_reference):

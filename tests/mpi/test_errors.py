@@ -78,10 +78,14 @@ def base_case(tmp_path_factory):
 
 
 @pytest.mark.mpi
+# --quick keeps the first and the last of these (a PETSc option, a geometry error found after
+# PETSc has started)
 @pytest.mark.parametrize("args, expect", [
     (["-pc_type", "nosuchpc"], "-pc_type nosuchpc: not a preconditioner this PETSc has"),
-    (["-pc_type", "hypre", "-pc_hypre_type", "nosuch"], "-pc_hypre_type nosuch"),
-    (["--out", "/proc/x.h5"], "--out /proc/x.h5: cannot create files in /proc"),
+    pytest.param(["-pc_type", "hypre", "-pc_hypre_type", "nosuch"], "-pc_hypre_type nosuch",
+                 marks=pytest.mark.slow),
+    pytest.param(["--out", "/proc/x.h5"], "--out /proc/x.h5: cannot create files in /proc",
+                 marks=pytest.mark.slow),
     (["--set", "fluid_block.0.origin=[5.0, 5.0]", "-log_view"], "fluid is not enclosed"),
 ], ids=["unknown-pc", "unknown-hypre-type", "unwritable-out", "geometry-after-petsc-start"])
 def test_bad_input_in_a_real_run_prints_one_line_and_no_petsc_report(tmp_path, base_case, args,
@@ -155,6 +159,7 @@ def full_disk_runs(tmp_path_factory, base_case):
 
 
 @pytest.mark.mpi
+@pytest.mark.slow   # six runs in a file system that fills up: 18 s
 @pytest.mark.parametrize("mode, ranks", FULL_DISK)
 def test_a_full_disk_stops_the_run_cleanly_and_the_restart_goes_on(full_disk_runs, mode, ranks):
     """The output file cannot grow from frame 3 on (tests/mpi/mpi_write_failure.py; "full": pmps

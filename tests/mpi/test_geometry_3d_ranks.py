@@ -12,7 +12,7 @@ from helper_result import results
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("ranks", [2, 3])
+@pytest.mark.parametrize("ranks", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_slab_local_builds_in_3d_are_the_serial_build(tmp_path, ranks):
     sys.path.insert(0, str(ROOT / "tests" / "unit"))
     from test_geometry_3d import ERROR_CASES_3D, SLAB_CASES_3D

@@ -39,6 +39,7 @@ def _valid_png(path):
     return data
 
 
+@pytest.mark.slow   # a run long enough for the PNG to be replaced: 6 s
 def test_headless_png_rewritten_during_a_run_on_two_ranks(tmp_path):
     """Without a display the picture replaces results/CASE.live.png: a viewer polling it sees it
     change at least three times during the run, and a whole, valid image every time."""

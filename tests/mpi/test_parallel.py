@@ -36,6 +36,7 @@ def test_dam_break_50_steps_same_on_any_number_of_ranks(reference, tmp_path, ran
 
 
 @pytest.mark.mpi
+@pytest.mark.slow   # four runs: 11 s
 @pytest.mark.parametrize("models", [("method.shifting=optimized", "method.source=error_compensating"),
                                     ("method.shifting=lind", "method.source=higher_order")])
 def test_pressure_models_same_on_1_and_2_ranks(tmp_path, models):
@@ -159,7 +160,8 @@ def preconditioner_checks():
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("ranks", [1, 2, pytest.param(3, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("ranks", [pytest.param(1, marks=pytest.mark.slow), 2,
+                                   pytest.param(3, marks=pytest.mark.slow)])
 def test_default_multigrid_is_symmetric_positive_definite(preconditioner_checks, ranks):
     """CG is valid only with a symmetric positive definite preconditioner. The default V-cycle
     (forward l1-Gauss-Seidel down, backward up) is one, on one rank and across ranks."""
@@ -223,7 +225,8 @@ def slab_builds(tmp_path_factory):
 
 
 @pytest.mark.mpi
-@pytest.mark.parametrize("ranks", [1, 2, pytest.param(3, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow)])
+@pytest.mark.parametrize("ranks", [pytest.param(1, marks=pytest.mark.slow), 2,
+                                   pytest.param(3, marks=pytest.mark.slow), pytest.param(4, marks=pytest.mark.slow)])
 def test_slab_local_builds_are_the_global_build(slab_builds, ranks):
     """Each rank builds its initial slab from its window of the lattice: together they are the
     serial build exactly (positions, kinds, fluid, slip, piston, block, owner, ids), and every

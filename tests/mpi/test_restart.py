@@ -175,7 +175,7 @@ def test_restart_on_another_number_of_ranks(request, tmp_path, uninterrupted, fi
     _assert_continues(uninterrupted, b)
 
 
-@pytest.mark.parametrize("lose", ["pressure", "velocity"])
+@pytest.mark.parametrize("lose", ["pressure", pytest.param("velocity", marks=pytest.mark.slow)])
 def test_the_comparison_catches_a_restart_that_loses_state(tmp_path, uninterrupted, stopped_at_004,
                                                           lose):
     """The control of the tests above: the same restart, with its pressures zeroed or its

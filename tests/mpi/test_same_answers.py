@@ -24,7 +24,9 @@ POSITION_RTOL = 1e-10   # of the case's extent
 FIELD_RTOL = 1e-8       # of the field's largest magnitude
 
 
-@pytest.fixture(scope="module", params=[1, 2])
+# left out of --quick (25 s for each rank count), where test_cases_run runs every case a few steps
+@pytest.fixture(scope="module", params=[pytest.param(1, marks=pytest.mark.slow),
+                                        pytest.param(2, marks=pytest.mark.slow)])
 def fresh(request, tmp_path_factory):
     out = tmp_path_factory.mktemp(f"same{request.param}")
     subprocess.run(["mpiexec", "--quiet", "-n", str(request.param), PYTHON,

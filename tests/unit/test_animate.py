@@ -61,6 +61,7 @@ def test_parse_frames():
 
 
 @need_ffmpeg
+@pytest.mark.slow   # an mp4 encoded and decoded again: 3 s
 def test_mp4_has_one_video_frame_per_output_frame(tmp_path):
     h5 = tmp_path / "t.h5"
     _growing(h5, frames=6)

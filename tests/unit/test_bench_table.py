@@ -14,6 +14,9 @@ def _row(size, ranks, us, when, live=None):
          "runs_us_per_particle_step": [us, us * 1.1], "measured_utc": when}
     if live:
         r["live"] = live
+    if live == "on":
+        r.update(live_share=0.05, runs_live_share=[0.05, 0.06], live_refreshes=10,
+                 live_seconds_per_refresh=0.2)
     return r
 
 
@@ -24,7 +27,7 @@ def test_a_3d_sitting_replaces_only_the_rows_it_measured_again(tmp_path):
            _row("1M-3d", 2, 12.0, "2026-12-20 16:00 UTC")]
     new = [_row("1M-3d", 1, 20.0, "2026-12-20 17:04 UTC"),
            _row("1M-3d", 2, 11.7, "2026-12-20 17:04 UTC")]
-    rows = _merged(old, new, live_cost=False)
+    rows = _merged(old, new)
     assert [(r["size"], r["ranks"], r["us_per_particle_step"]) for r in rows] == [
         ("20k", 1, 3.0), ("100k-3d", 1, 18.0), ("100k-3d", 2, 10.0), ("1M-3d", 1, 20.0),
         ("1M-3d", 2, 11.7)]
@@ -43,6 +46,31 @@ def test_a_live_cost_sitting_replaces_the_live_rows_only():
     old = [_row("20k", 2, 2.0, "a"), _row("20k", 2, 2.3, "a", live="off"),
            _row("20k", 2, 2.4, "a", live="on"), _row("100k-3d", 2, 10.0, "b")]
     new = [_row("20k", 2, 2.2, "c", live="off"), _row("20k", 2, 2.5, "c", live="on")]
-    rows = _merged(old, new, live_cost=True)
+    rows = _merged(old, new)
     assert [(r.get("live"), r["measured_utc"]) for r in rows] == [
         (None, "a"), (None, "b"), ("off", "c"), ("on", "c")]
+
+
+def test_a_2d_sitting_keeps_the_3d_and_live_rows_and_dates_the_old_ones(tmp_path):
+    """A full 2D sitting replaces the 2D rows it measured; the 3D and live-view rows stay, and
+    old rows that carry no date get the old table's; a scaling figure never pairs rows of two
+    sittings (the machine's speed differs between them)."""
+    undated = _row("80k", 2, 1.6, None)
+    del undated["measured_utc"]
+    old = [_row("20k", 1, 3.0, "2026-12-14 14:11 UTC"), _row("20k", 2, 1.8, "2026-12-14 14:11 UTC"),
+           undated, _row("20k", 2, 2.3, "a", live="off"), _row("20k", 2, 2.4, "a", live="on"),
+           _row("100k-3d", 2, 10.0, "b")]
+    new = [_row("20k", 2, 2.9, "2026-12-21 00:10 UTC"), _row("1k", 1, 5.5, "2026-12-21 00:10 UTC")]
+    rows = _merged(old, new, old_date="2026-12-14 14:11 UTC")
+    assert [(r["size"], r["ranks"], r.get("live"), r["measured_utc"]) for r in rows] == [
+        ("1k", 1, None, "2026-12-21 00:10 UTC"), ("20k", 1, None, "2026-12-14 14:11 UTC"),
+        ("20k", 2, None, "2026-12-21 00:10 UTC"), ("80k", 2, None, "2026-12-14 14:11 UTC"),
+        ("100k-3d", 2, None, "b"), ("20k", 2, "off", "a"), ("20k", 2, "on", "a")]
+    out = tmp_path / "results.md"
+    _write(rows, out, [])
+    text = out.read_text()
+    assert "written 2026-12-21 00:10 UTC" in text
+    assert "## 3D" in text and "## Live view" in text
+    assert "- 20k, start: parallel efficiency 1 -> 2 ranks not given" in text
+    main = text.split("## 3D")[0]
+    assert sum("| 2026-12-14 14:11 UTC |" in ln for ln in main.splitlines()) == 2

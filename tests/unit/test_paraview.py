@@ -14,8 +14,9 @@ import pytest
 from conftest import ROOT, pmps_env, run_pmps
 
 PVPYTHON = shutil.which("pvpython")
-pytestmark = pytest.mark.skipif(PVPYTHON is None, reason="ParaView's pvpython is not installed "
-                                "(Debian: apt-get install paraview)")
+pytestmark = [pytest.mark.skipif(PVPYTHON is None, reason="ParaView's pvpython is not installed "
+                                 "(Debian: apt-get install paraview)"),
+              pytest.mark.slow]   # pvpython starts in 2-5 s: 22 s for the module
 READERS = ("XDMFReader", "Xdmf3ReaderS", "Xdmf3ReaderT")
 FIELDS = ("position", "velocity", "pressure", "number_density", "active")
 STATIC = ("id", "kind", "fluid", "slip", "piston")

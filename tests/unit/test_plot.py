@@ -165,6 +165,7 @@ def test_plot_bad_input_one_line_exit_2(tmp_path, capsys):
 
 
 @pytest.mark.validation
+@pytest.mark.slow   # the validation's dam break (11 s), which the full suite runs anyway
 def test_front_plot_shows_the_curves_the_validation_measures(dam_break, tmp_path):
     """`pmps plot --front` on the shared dam break: its curves are the analysis' surge front and
     column (computed here from all frames at once), the front runs out past 2a."""

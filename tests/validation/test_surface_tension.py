@@ -151,35 +151,22 @@ SESSILE = {
 }
 
 
+# each drop on one rank: a drop of 358 particles gains nothing from a second rank
+# (bench/results.md: at 1152 particles a step on 2 ranks takes longer than on 1); the runs start
+# with the session, in the background (conftest.BackgroundRuns), the 120-degree drop (as many
+# steps as the other two together) first
+BACKGROUND = {"sessile_drops": {
+    f"sessile_drop_{angle:g}": (2 if sets else 1, ["run", "cases/sessile_drop.toml", "--quiet",
+                                                   "--set", f"fluids.water.contact_angle={angle}",
+                                                   *sets])
+    for angle, sets in SESSILE.items()}}
+
+
 @pytest.fixture(scope="module")
-def sessile_drops(tmp_path_factory):
-    """The three drops of the test below, started at once, each on one rank: a drop of 358
-    particles gains nothing from a second rank (bench/results.md: at 1152 particles a step on
-    2 ranks takes longer than on 1), so the two cores take two drops at a time. angle ->
-    frames."""
-    import subprocess
-    from conftest import PYTHON, ROOT, pmps_env
-    runs = {}
-    try:
-        for angle, sets in SESSILE.items():
-            d = tmp_path_factory.mktemp(f"sessile_drop_{angle:g}")
-            cmd = ["mpiexec", "--quiet", "-n", "1", PYTHON, "-m", "pmps", "run",
-                   "cases/sessile_drop.toml", "--out", str(d / "sessile_drop.h5"), "--quiet",
-                   "--set", f"fluids.water.contact_angle={angle}", *sets]
-            log = open(d / "log.txt", "w+")
-            runs[angle] = (d, log, subprocess.Popen(cmd, cwd=ROOT, env=pmps_env(), stdout=log,
-                                                    stderr=subprocess.STDOUT))
-        for angle, (d, log, proc) in runs.items():
-            code = proc.wait(timeout=1800)
-            log.seek(0)
-            assert code == 0, f"the {angle:g} deg drop failed ({code}):\n{log.read()}"
-    finally:
-        for d, log, proc in runs.values():
-            if proc.poll() is None:
-                proc.kill()
-                proc.wait()
-            log.close()
-    return {angle: read_frames(d / "sessile_drop.h5") for angle, (d, _, _) in runs.items()}
+def sessile_drops(background_runs):
+    """The three drops of the test below: angle -> frames."""
+    return {angle: read_frames(background_runs.wait(f"sessile_drop_{angle:g}"))
+            for angle in SESSILE}
 
 
 @pytest.mark.validation
