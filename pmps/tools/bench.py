@@ -71,7 +71,8 @@ def main(argv):
                  for r in args.ranks.split(",")] if args.sizes
                 else [row + (None,) for row in DEFAULT_ROWS])
     runs = {key: [] for key in plan}
-    total, done, started = max(1, args.repeat) * len(plan), 0, time.time()
+    order = [key for _ in range(max(1, args.repeat)) for key in plan]
+    total, done, started = len(order), 0, time.time()
     for rep in range(max(1, args.repeat)):
         for size, ranks, t0, live in plan:
             cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
@@ -79,7 +80,7 @@ def main(argv):
             if live:
                 cmd += ["--live", live, "--steps", str(LIVE_STEPS)]
             cmd += petsc
-            print(f"pmps bench: run {done + 1} of {total}{_eta(done, total, started)}:",
+            print(f"pmps bench: run {done + 1} of {total}{_eta(order, done, started)}:",
                   " ".join(cmd[3:]), flush=True)
             r = subprocess.run(cmd, capture_output=True, text=True)
             if r.returncode != 0:
@@ -107,12 +108,22 @@ def main(argv):
     return 0
 
 
-def _eta(done, total, started):
-    """', about M min left' once a run has been timed (runs of a sitting take similar times
-    only row by row, so this is rough)"""
+def _work(key):
+    """A run's expected wall time [s], for the time left (only its ratio to the measured time is
+    used): a start-up of 3 s and particles x steps (with the warm-up) at 3 us per particle-step
+    in 2D, 14 in 3D, over the ranks."""
+    size, ranks, _, live = key
+    three_d = size in SIZES_3D
+    particles = 1.2 * SIZES_3D[size] ** 3 if three_d else 2 * SIZES[size] ** 2
+    steps = (LIVE_STEPS if live else STEPS[size]) + WARMUP
+    return 3.0 + particles * steps * (14e-6 if three_d else 3e-6) / ranks
+
+
+def _eta(order, done, started):
+    """', about M min left': the time so far per unit of work (_work) times the work left."""
     if done == 0:
         return ""
-    left = (time.time() - started) / done * (total - done)
+    left = (time.time() - started) / sum(map(_work, order[:done])) * sum(map(_work, order[done:]))
     return f", about {left / 60:.0f} min left" if left >= 90 else f", about {left:.0f} s left"
 
 

@@ -74,3 +74,15 @@ def test_a_2d_sitting_keeps_the_3d_and_live_rows_and_dates_the_old_ones(tmp_path
     assert "- 20k, start: parallel efficiency 1 -> 2 ranks not given" in text
     main = text.split("## 3D")[0]
     assert sum("| 2026-12-14 14:11 UTC |" in ln for ln in main.splitlines()) == 2
+
+
+def test_the_time_left_scales_the_time_so_far_by_the_work_left():
+    import time
+    from pmps.tools.bench import _eta, _work
+    small, big = ("1k", 1, 0.0, None), ("80k", 1, 0.0, None)
+    assert _work(big) > _work(small)
+    assert _eta([small, big], 0, time.time()) == ""
+    left = _eta([small, big], 1, time.time() - 10.0)   # the small run took 10 s
+    expect = 10.0 * _work(big) / _work(small)
+    unit, value = ("min", expect / 60) if expect >= 90 else ("s", expect)
+    assert left == f", about {value:.0f} {unit} left"

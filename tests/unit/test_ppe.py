@@ -223,3 +223,40 @@ def test_tuned_settings_follow_the_preconditioner_in_use():
             if name.startswith(("t1_", "t2_")):
                 del opts[name]
 
+
+
+@pytest.mark.parametrize("pc, released", [("hypre", True), ("gamg", False)])
+def test_large_solves_let_go_of_boomeramg_and_the_operators(monkeypatch, pc, released):
+    """From RELEASE_FROM_ROWS rows on a rank, a BoomerAMG solve leaves the KSP without its
+    operators (KSPReset: their memory and the hierarchy's are free until the next step), and the
+    next solve gives the same pressure; GAMG keeps them (it refuses a new row count after a
+    reset). The 1D Laplacian of 400 rows, the threshold lowered to 100."""
+    from pmps.parallel.petsc import PETSc, init
+    init([])
+    from mpi4py import MPI
+    import pmps.physics.pressure.solve as solve
+    n = 400
+    i = np.arange(n)
+    pairs = [(i, i, 2.0 * np.ones(n)), (i[1:], i[:-1], -np.ones(n - 1)), (i[:-1], i[1:], -np.ones(n - 1))]
+    rows = np.concatenate([r for r, _, _ in pairs])
+    order = np.lexsort((np.concatenate([c for _, c, _ in pairs]), rows))
+    cols = np.concatenate([c for _, c, _ in pairs])[order].astype(np.int32)
+    vals = np.concatenate([v for _, _, v in pairs])[order]
+    rp = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=n))]).astype(np.int32)
+    exact = 0.5 * (i + 1) * (n - i)                      # -p'' = 1, p = 0 outside the ends
+    monkeypatch.setattr(solve, "RELEASE_FROM_ROWS", 100)
+    opts = PETSc.Options()
+    opts["rel_pc_type"] = pc
+    opts["rel_ksp_rtol"] = 1e-12
+    try:
+        s = solve.PressureSolver(MPI.COMM_SELF, options_prefix="rel_")
+        first = s.solve((rp, cols, vals), None, np.ones(n), np.zeros(n), n)
+        held = s.ksp.getOperators()[0].getSize()
+        again = s.solve((rp, cols, vals), None, np.ones(n), np.zeros(n), n)
+        assert s.describe() == f"cg+{pc}"
+    finally:
+        for k in ("rel_pc_type", "rel_ksp_rtol"):
+            del opts[k]
+    assert held == ((-1, -1) if released else (n, n))
+    assert np.max(np.abs(first - exact)) < 1e-8 * exact.max()
+    assert np.array_equal(first, again)

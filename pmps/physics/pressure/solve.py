@@ -47,6 +47,11 @@ BJACOBI_DEFAULTS = {"sub_pc_type": "icc"}
 # iterations of ICC(0) and is 6-16 % faster a step at 1k-5k particles.
 EISENSTAT_DEFAULTS = {"pc_eisenstat_omega": "1.5"}
 MULTIGRID = ("hypre", "gamg", "ml")
+# from this many rows on a rank, BoomerAMG's hierarchy and the operators are let go after each
+# solve (KSPReset): held to the next step, they are a third of a large 3D run's memory (1M
+# fluid particles on one rank: 3.7 GB peak against 2.8). Not for GAMG: after a KSPReset it
+# refuses the next step's row count in PETSc 3.18 ("Cannot change local size of Amat")
+RELEASE_FROM_ROWS = 50_000
 
 
 class PressureSolver:
@@ -84,8 +89,9 @@ class PressureSolver:
         x = A.createVecRight()
         b.setArray(rhs)
         x.setArray(guess)
-        # the local size differs on some rank -> every rank resets (collective)
-        changed = self.comm.allreduce(int(self._size != m))
+        # one reduction: whether the local size differs on some rank (-> every rank makes a
+        # new KSP, collective) and the largest local size (-> whether to release after it)
+        changed, largest = self._largest(int(self._size != m), m)
         if changed or self.ksp is None:
             # a new KSP when the row count changes: some PCs (GAMG) keep work space of the old size
             self._new_ksp(n_global)
@@ -108,10 +114,20 @@ class PressureSolver:
         rnorm = self.ksp.getResidualNorm()
         for obj in (b, x, A) if P is A else (b, x, A, P):
             obj.destroy()
+        if largest >= RELEASE_FROM_ROWS and self.ksp.getPC().getType() == "hypre":
+            self.ksp.reset()   # on every rank; the next solve builds it all anew anyway
         if reason < 0:
             raise SolverError(f"pressure solve did not converge: KSP reason {_reason_name(reason)} "
                               f"after {self.iterations} iterations, residual norm {rnorm:.3e}")
         return p
+
+    def _largest(self, *values):
+        """The largest of each value over the ranks."""
+        from mpi4py import MPI
+        v = np.array(values, np.int64)
+        if self.comm.size > 1:
+            self.comm.Allreduce(MPI.IN_PLACE, v, op=MPI.MAX)
+        return [int(x) for x in v]
 
     def _matrix(self, csr, m, n_global, first_row):
         """An AIJ matrix on the run's communicator over these rows. PETSc uses the arrays in
