@@ -31,16 +31,25 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
-    if not config.getoption("--quick"):
-        return
-    keep, drop = [], []
-    for item in items:
-        path = Path(str(item.fspath)).resolve()
-        slow = item.get_closest_marker("slow") is not None
-        (drop if slow or (ROOT / "tests" / "validation") in path.parents else keep).append(item)
-    if drop:
-        config.hook.pytest_deselected(items=drop)
-        items[:] = keep
+    if config.getoption("--quick"):
+        keep, drop = [], []
+        for item in items:
+            path = Path(str(item.fspath)).resolve()
+            slow = item.get_closest_marker("slow") is not None
+            (drop if slow or (ROOT / "tests" / "validation") in path.parents else keep).append(item)
+        if drop:
+            config.hook.pytest_deselected(items=drop)
+            items[:] = keep
+    # the tests that wait for background runs go last: the runs have the whole session
+    waiting = [item for item in items if _background_of(item)]
+    if waiting:
+        items[:] = [item for item in items if not _background_of(item)] + waiting
+
+
+def _background_of(item):
+    """The background runs (conftest.BackgroundRuns) that the fixtures of a test declare."""
+    declared = getattr(getattr(item, "module", None), "BACKGROUND", {})
+    return [declared[name] for name in getattr(item, "fixturenames", ()) if name in declared]
 
 
 def plain(text):
@@ -196,11 +205,11 @@ BACKGROUND = BackgroundRuns()
 
 def pytest_collection_finish(session):
     """Start the background runs of the fixtures that the selected tests use."""
+    if session.config.option.collectonly:
+        return
     for item in session.items:
-        declared = getattr(getattr(item, "module", None), "BACKGROUND", {})
-        for name in getattr(item, "fixturenames", ()):
-            if name in declared:
-                BACKGROUND.add(declared[name])
+        for runs in _background_of(item):
+            BACKGROUND.add(runs)
 
 
 def pytest_sessionfinish(session):
