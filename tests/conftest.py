@@ -40,10 +40,8 @@ def pytest_collection_modifyitems(config, items):
         if drop:
             config.hook.pytest_deselected(items=drop)
             items[:] = keep
-    # the tests that wait for background runs go last: the runs have the whole session
-    waiting = [item for item in items if _background_of(item)]
-    if waiting:
-        items[:] = [item for item in items if not _background_of(item)] + waiting
+    # the tests that wait for background runs go last (a stable sort): the runs have the session
+    items.sort(key=lambda item: bool(_background_of(item)))
 
 
 def _background_of(item):

@@ -4,9 +4,9 @@ glibc keeps what a step frees (the last neighbour list and pressure matrices, Bo
 hierarchy) on its free lists, fragmented among longer-lived blocks; the next step cannot always
 reuse it, and a 3D run's resident memory grew step by step to 1.6 times what a step needs (400k
 fluid particles on one rank: 1.8 GB after four steps, and growing; with the pages given back a
-step's peak stays at 1.37-1.45 GB). `malloc_trim(0)` returns every whole free page. It costs about 0.3 ms at
-10k particles and 2-40 ms at 800k, so a rank calls it only when it holds many particles, where
-a step takes seconds. Where the C library has no malloc_trim (not glibc) nothing is done.
+step's peak stayed at 1.37-1.45 GB). `malloc_trim(0)` returns every whole free page. It costs
+about 0.3 ms at 10k particles and 2-40 ms at 800k, so a rank calls it only when it holds many
+particles, where a step takes seconds. Where the C library has no malloc_trim (not glibc) nothing is done.
 """
 import ctypes
 import ctypes.util

@@ -43,7 +43,8 @@ def main(argv):
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--size", default="1k")
     p.add_argument("--from-time", type=float, default=0.0, help=argparse.SUPPRESS)
-    p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k (default: the standard table)")
+    p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k (default: the standard table); "
+                                   "the table's other rows stay as they were measured")
     p.add_argument("--ranks", default="1,2", help="comma list of rank counts (with --sizes)")
     p.add_argument("--out", default="bench/results.md")
     p.add_argument("--repeat", type=int, default=3, help="runs of each row; the fastest is kept")
@@ -71,27 +72,25 @@ def main(argv):
                  for r in args.ranks.split(",")] if args.sizes
                 else [row + (None,) for row in DEFAULT_ROWS])
     runs = {key: [] for key in plan}
-    order = [key for _ in range(max(1, args.repeat)) for key in plan]
-    total, done, started = len(order), 0, time.time()
-    for rep in range(max(1, args.repeat)):
-        for size, ranks, t0, live in plan:
-            cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
-                   "--worker", "--size", size, "--from-time", str(t0)]
-            if live:
-                cmd += ["--live", live, "--steps", str(LIVE_STEPS)]
-            cmd += petsc
-            print(f"pmps bench: run {done + 1} of {total}{_eta(order, done, started)}:",
-                  " ".join(cmd[3:]), flush=True)
-            r = subprocess.run(cmd, capture_output=True, text=True)
-            if r.returncode != 0:
-                print(r.stdout, r.stderr, file=sys.stderr)
-                return 1
-            # the worker's JSON line (the object alone: a library may print after it)
-            line = [ln for ln in r.stdout.splitlines() if ln.startswith("{")][-1]
-            row = json.JSONDecoder().raw_decode(line)[0]
-            runs[(size, ranks, t0, live)].append(row)
-            done += 1
-            print("  ", _line(row), flush=True)
+    order = [key for _ in range(max(1, args.repeat)) for key in plan]   # the rows interleaved
+    started = time.time()
+    for done, (size, ranks, t0, live) in enumerate(order):
+        cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, "-m", "pmps", "bench",
+               "--worker", "--size", size, "--from-time", str(t0)]
+        if live:
+            cmd += ["--live", live, "--steps", str(LIVE_STEPS)]
+        cmd += petsc
+        print(f"pmps bench: run {done + 1} of {len(order)}{_eta(order, done, started)}:",
+              " ".join(cmd[3:]), flush=True)
+        r = subprocess.run(cmd, capture_output=True, text=True)
+        if r.returncode != 0:
+            print(r.stdout, r.stderr, file=sys.stderr)
+            return 1
+        # the worker's JSON line (the object alone: a library may print after it)
+        line = [ln for ln in r.stdout.splitlines() if ln.startswith("{")][-1]
+        row = json.JSONDecoder().raw_decode(line)[0]
+        runs[(size, ranks, t0, live)].append(row)
+        print("  ", _line(row), flush=True)
     rows = []
     for key in plan:
         best = min(runs[key], key=lambda r: r["wall_per_step_s"])

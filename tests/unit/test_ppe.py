@@ -224,7 +224,6 @@ def test_tuned_settings_follow_the_preconditioner_in_use():
                 del opts[name]
 
 
-
 @pytest.mark.parametrize("pc, released", [("hypre", True), ("gamg", False)])
 def test_large_solves_let_go_of_boomeramg_and_the_operators(monkeypatch, pc, released):
     """From RELEASE_FROM_ROWS rows on a rank, a BoomerAMG solve leaves the KSP without its

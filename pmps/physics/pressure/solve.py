@@ -48,8 +48,8 @@ BJACOBI_DEFAULTS = {"sub_pc_type": "icc"}
 EISENSTAT_DEFAULTS = {"pc_eisenstat_omega": "1.5"}
 MULTIGRID = ("hypre", "gamg", "ml")
 # from this many rows on a rank, BoomerAMG's hierarchy and the operators are let go after each
-# solve (KSPReset): held to the next step, they are a third of a large 3D run's memory (1M
-# fluid particles on one rank: 3.7 GB peak against 2.8). Not for GAMG: after a KSPReset it
+# solve (KSPReset): held to the next step, they were a quarter of a large 3D run's peak (1M
+# fluid particles on one rank: 3.7 GiB against 2.7). Not for GAMG: after a KSPReset it
 # refuses the next step's row count in PETSc 3.18 ("Cannot change local size of Amat")
 RELEASE_FROM_ROWS = 50_000
 
