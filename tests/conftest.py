@@ -210,6 +210,12 @@ def pytest_collection_finish(session):
             BACKGROUND.add(runs)
 
 
+def pytest_runtest_logfinish(nodeid, location):
+    """A finished background run makes room for the next in the queue, whether or not a test
+    is waiting for one."""
+    BACKGROUND.poll()
+
+
 def pytest_sessionfinish(session):
     BACKGROUND.stop()
 

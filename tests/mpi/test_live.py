@@ -148,7 +148,7 @@ def _in_the_loop(png, proc, timeout=300):
     return False
 
 
-@pytest.mark.slow   # OpenMPI's kill timer: 20 s of waiting by design
+@pytest.mark.slow   # OpenMPI's kill timer: 6 s of waiting by design
 def test_ctrl_c_writes_the_state_and_the_run_restarts(tmp_path):
     """Ctrl-C reaches mpiexec (the ranks run in process groups of their own), which sends the
     ranks SIGTERM: each finishes its step, the state becomes one more frame, the run stops with
@@ -157,8 +157,10 @@ def test_ctrl_c_writes_the_state_and_the_run_restarts(tmp_path):
     cmd = ["mpiexec", "--quiet", "-n", "2", PYTHON, "-m", "pmps", "run", CASE, "--out", str(out),
            "--end-time", "5", "--live", "--every", "3", "--quiet"]
     # mpiexec turns Ctrl-C into SIGTERM to the ranks and kills them this many seconds later
-    # (OpenMPI's default: 1 s): time to finish the step and write the state (docs/running.md)
-    env = dict(_headless_env(), OMPI_MCA_odls_base_sigkill_timeout="10")
+    # (OpenMPI's default: 1 s): time to finish the step and write the state (docs/running.md).
+    # It waits twice this long even when the ranks are done (10 s made the test 20 s longer);
+    # a 20k step and its frame take well under 1 s
+    env = dict(_headless_env(), OMPI_MCA_odls_base_sigkill_timeout="3")
     proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, start_new_session=True)
     assert _in_the_loop(tmp_path / "c.live.png", proc), proc.communicate()

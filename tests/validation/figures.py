@@ -4,9 +4,10 @@ figures.toml holds each figure as measured on 2 ranks (what CI runs) and on 1 ra
 rank-count variant: the same physics summed in another order), and the figure's resolution.
 A test calls `band(name, value)`: the live value must lie within
 
-    half-width = max(3 |measured - ranks1|, resolution)
+    half-width = max(3 |measured - v| over v in ranks1 and the variants, resolution)
 
-of the recorded one, so that its error stays within |measured| + half-width, the bound
+of the recorded one (`variants`: the same code's figure measured again, e.g. on another machine,
+whose compiled kernels round differently), so that its error stays within |measured| + half-width, the bound
 docs/validation.md tabulates. Every value a run gives is also written to
 results/tests/figures_ranks{N}.json; after a deliberate change of the physics,
 
@@ -15,7 +16,9 @@ results/tests/figures_ranks{N}.json; after a deliberate change of the physics,
                                                        PMPS_VALIDATION_RANKS=1)
 
 writes them into figures.toml and prints the table for docs/validation.md; say why in
-CHANGELOG.md. `python3 tests/validation/figures.py` prints the table alone.
+CHANGELOG.md. `python3 tests/validation/figures.py` prints the table alone, and
+`python3 tests/validation/figures.py --readme` the README's validation table, whose measured
+column is written from the same figures (README_ROWS).
 """
 import json
 import os
@@ -38,7 +41,8 @@ def load():
 
 
 def half_width(f):
-    return max(3 * abs(f["measured"] - f["ranks1"]), f["resolution"])
+    others = [f["ranks1"], *f.get("variants", [])]
+    return max(max(3 * abs(f["measured"] - v) for v in others), f["resolution"])
 
 
 def _record(name, value):
@@ -77,6 +81,70 @@ def table():
     return "\n".join(lines)
 
 
+# The README's validation table: case, what is measured, against what. {name} is a figure as
+# measured on 2 ranks, signed; {name:abs} its size; {a,b,c:range} the smallest and largest of
+# several. Rows without a figure quote the bound their test asserts.
+README_ROWS = [
+    ("dam break, 1152 particles",
+     "surge front within {dam_break_front:abs} (shifted T), residual column within "
+     "{dam_break_column:abs}", "Martin & Moyce 1952 (MPS-Basic: 6.5–7.6 %)"),
+    ("Lobovsky dam break, H = 0.3 m, 7200 particles",
+     "impact at the lowest sensor within 0.24 t√(g/H) of the measured, its quasi-static pressure "
+     "within 8 %; gauge noise far above the 10 % a smooth pressure would give", "Lobovsky et al. 2014"),
+    ("still tank, 0.3 m, 2 s", "bottom pressure {hydrostatic_mean} of ρ g h, noise "
+     "{hydrostatic_noise:abs}", "hydrostatics"),
+    ("sloshing, 960 particles (L/l0 = 40)", "first-mode period {sloshing_period}", "linear theory"),
+    ("square ethanol drop", "mode-4 period {ethanol_drop_period}", "Lamb"),
+    ("circular drop / drop in liquid", "Laplace pressure {laplace_circular_drop} / "
+     "{drop_in_liquid_equal}", "σ/R"),
+    ("layered tank", "hydrostatic slopes within "
+     "{layered_slope_kerosene,layered_slope_water:largest}", "ρ g of each fluid"),
+    ("sessile drops, potential model", "within 15° of 60°, 90°, 120°", "Young"),
+    ("still tank in 3D, 2250 particles", "bottom pressure {still_tank_3d_mean} of ρ g h over "
+     "0.5–1 s, still drifting (see docs)", "hydrostatics"),
+    ("dam break in 3D, 1200 particles", "surge front within {dam_break_3d_front:abs} (shifted T), "
+     "residual column within {dam_break_3d_column:abs}", "Martin & Moyce 1952"),
+    ("sloshing in 3D, 1440 particles (L/l0 = 20)", "first-mode period {sloshing_3d_period}",
+     "linear theory"),
+    ("spherical drop in 3D", "Laplace pressure {laplace_spherical_drop} (not yet understood, "
+     "see docs)", "2σ/R"),
+    ("dam break against a box in 3D (SPHERIC test 2), 5280 particles",
+     "water heights within {spheric_H2_rms,spheric_H3_rms,spheric_H4_rms:range} rms (H2–H4); "
+     "impact on the box {spheric_P1_arrival:abs} late", "Kleefsman et al. 2005"),
+]
+
+
+def _readme_value(f, x, size=False):
+    if f["unit"] == "relative":
+        d = 2 if abs(x) < 0.01 else 1
+        return f"{abs(x) * 100:.{d}f} %" if size else f"{x * 100:+.{d}f} %".replace("-", "−")
+    if f["unit"].startswith("of "):
+        return f"{abs(x) if size else x:.2f} {f['unit']}"
+    return f"{abs(x) if size else x:.2g} {f['unit']}"
+
+
+def readme_table():
+    import re
+    figs = load()
+
+    def cell(m):
+        names, _, how = m.group(1).partition(":")
+        names = names.split(",")
+        if how == "range":
+            lo, hi = sorted(figs[n]["measured"] for n in names)[::len(names) - 1]
+            unit = figs[names[0]]["unit"]
+            return f"{lo:.3f}–{hi:.3f} {unit}"
+        if how == "largest":
+            n = max(names, key=lambda n: abs(figs[n]["measured"]))
+            return _readme_value(figs[n], figs[n]["measured"], size=True)
+        return _readme_value(figs[names[0]], figs[names[0]]["measured"], size=how == "abs")
+
+    lines = ["| case | measured | against |", "|---|---|---|"]
+    for case, measured, against in README_ROWS:
+        lines.append(f"| {case} | {re.sub(r'{([^}]+)}', cell, measured)} | {against} |")
+    return "\n".join(lines)
+
+
 def update():
     """Rewrite measured/ranks1 in figures.toml from the last runs' JSON records."""
     def records(ranks):
@@ -98,4 +166,4 @@ def update():
 if __name__ == "__main__":
     if "--update" in sys.argv:
         update()
-    print(table())
+    print(readme_table() if "--readme" in sys.argv else table())

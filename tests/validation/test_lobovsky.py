@@ -2,7 +2,8 @@
 measured pressures on the downstream wall (cases/dam_break_lobovsky.toml; the data and their
 sources in tests/reference/lobovsky_2014_h300_sensors.csv and lobovsky_2014_h300_curves.csv).
 
-One run, 2 ranks, to t* = t sqrt(g/H) = 6. Per sensor (gauges at the sensors' centres, their
+One run, 2 ranks, to t* = t sqrt(g/H) = 5.6 (the case's end is t* = 6; the last measure, the
+noise to t* = 5.5 about a 20 ms running mean, needs 10 ms past it). Per sensor (gauges at the sensors' centres, their
 averaging the particles whose patch meets the 4.2 mm sensor): the arrival of the impact (the
 1 ms running mean first at p* = p/(rho g H) = 0.1), the peak of the 1 ms running mean in the
 impact (t* up to 3.5) against the median and 2.5-97.5 % percentiles of the measured peaks, the
@@ -32,8 +33,8 @@ from pmps.io.output import read_frames, read_probes
 G = 9.81
 H = 0.3                      # [m] initial column height
 RHO = 1000.0                 # [kg/m^3] the case's water
-END_T_STAR = 6.0
 T_SCALE = math.sqrt(H / G)   # [s]: t* = t / T_SCALE
+END_T_STAR = 5.6
 RHO_G_H_EXPERIMENT = 997.0 * G * H / 100.0   # [mbar]: Table 2's peaks as p*
 SENSORS = ["sensor_1", "sensor_2", "sensor_3", "sensor_4"]
 REF = ROOT / "tests" / "reference"
@@ -70,7 +71,8 @@ def sensor_measures(t_star, p_star):
 @pytest.fixture(scope="module")
 def lobovsky(tmp_path_factory, results_dir):
     out = tmp_path_factory.mktemp("lobovsky") / "dam_break_lobovsky.h5"
-    run_pmps(["run", "cases/dam_break_lobovsky.toml", "--out", out, "--quiet"], np=2, timeout=1800)
+    run_pmps(["run", "cases/dam_break_lobovsky.toml", "--out", out, "--quiet",
+              "--end-time", repr(END_T_STAR * T_SCALE)], np=2, timeout=1800)
     probes = read_probes(out)
     frames = read_frames(out, fields=("position", "velocity", "pressure", "active"))
     t_star = probes.time / T_SCALE
@@ -101,7 +103,7 @@ def lobovsky(tmp_path_factory, results_dir):
 
 
 def _ran_whole_and_sane(r):
-    """The run reached t* = 6, kept every fluid particle and stayed finite (an explanation, or
+    """The run reached its end, kept every fluid particle and stayed finite (an explanation, or
     None)."""
     f = r["frames"]
     fluid = f.kind == 0
