@@ -4,6 +4,7 @@
 #   ./run.sh                     run cases/dam_break.toml on 2 ranks -> results/dam_break.h5 + .png
 #   ./run.sh test [pytest args]  the whole test suite (what CI runs); --quick: tests/unit and the
 #                                quick tests/mpi (under 2 minutes), without tests/validation
+#   ./run.sh validate            the fine validations (resolutions CI cannot afford; minutes each)
 #   ./run.sh mutants [NAME ...]  apply each deliberate error of tests/mutants/mutants.toml to a copy
 #                                and check that the tests listed for it fail (--list: the list)
 #   ./run.sh run CASE [--np P] [--out F] [--end-time S] [--set k=v ...] [-petsc_option ...]
@@ -75,6 +76,10 @@ case "$cmd" in
     ;;
   mutants)
     exec "$PY" tests/mutants/run.py "$@"
+    ;;
+  validate)
+    # the fine validations: resolutions CI cannot afford (tables in results/tests/)
+    exec "$PY" -m pytest -q --fine -m fine -s "$@" tests/validation
     ;;
   run)
     args=()

@@ -24,6 +24,9 @@ VALIDATION_RANKS = int(os.environ.get("PMPS_VALIDATION_RANKS", "2"))
 def pytest_addoption(parser):
     parser.addoption("--quick", action="store_true",
                      help="the quick part: tests/unit and tests/mpi without the slow ones")
+    parser.addoption("--fine", action="store_true",
+                     help="also the fine validations (./run.sh validate): resolutions that CI "
+                          "cannot afford")
 
 
 def pytest_configure(config):
@@ -31,6 +34,11 @@ def pytest_configure(config):
 
 
 def pytest_collection_modifyitems(config, items):
+    if not config.getoption("--fine"):
+        fine = [item for item in items if item.get_closest_marker("fine") is not None]
+        if fine:
+            config.hook.pytest_deselected(items=fine)
+            items[:] = [item for item in items if item.get_closest_marker("fine") is None]
     if config.getoption("--quick"):
         keep, drop = [], []
         for item in items:

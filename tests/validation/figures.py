@@ -104,6 +104,9 @@ README_ROWS = [
      "0.5–1 s, still drifting (see docs)", "hydrostatics"),
     ("dam break in 3D, 1200 particles", "surge front within {dam_break_3d_front:abs} (shifted T), "
      "residual column within {dam_break_3d_column:abs}", "Martin & Moyce 1952"),
+    ("dam break in 3D, a/l0 = 20, 9600 particles (`./run.sh validate`)",
+     "surge front within {fine_dam_break_3d_front:abs} (shifted T), residual column within "
+     "{fine_dam_break_3d_column:abs}", "Martin & Moyce 1952"),
     ("sloshing in 3D, 1440 particles (L/l0 = 20)", "first-mode period {sloshing_3d_period}",
      "linear theory"),
     ("spherical drop in 3D", "Laplace pressure {laplace_spherical_drop} (not yet understood, "

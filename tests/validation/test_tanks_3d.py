@@ -75,32 +75,28 @@ def test_still_tank_3d_pressure_noise(still_tank_3d):
     band("still_tank_3d_checkerboard", checker)
 
 
-@pytest.fixture(scope="module")
-def dam_break_3d(tmp_path_factory):
-    """The 3D dam break (cases/dam_break_3d.toml: a = 0.25 m, n^2 = 2, the tank's full 0.15 m
-    width, l0 = a/10) to t = 0.56 s (T = 4.9, tau = 3.5) on 2 ranks: its front and column."""
+def _run_dam_break_3d(out, sets=()):
+    """cases/dam_break_3d.toml (with --set `sets`) to t = 0.56 s (T = 4.9, tau = 3.5) on the
+    validation's ranks: its front and column curves, whether it kept its particles, l0."""
     from pmps.post.analysis import dam_break_curves, dam_break_geometry
-    out = tmp_path_factory.mktemp("db3d") / "dam_break_3d.h5"
-    run_pmps(["run", "cases/dam_break_3d.toml", "--out", out, "--quiet", "--end-time", "0.56"],
-             np=VALIDATION_RANKS, timeout=900)
+    args = ["run", "cases/dam_break_3d.toml", "--out", out, "--quiet", "--end-time", "0.56"]
+    for s in sets:
+        args += ["--set", s]
+    run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
     with pmps.open(out) as r:
         geo = dam_break_geometry(r.case)
         assert geo == {"a": 0.25, "n2": 2.0, "wall_x": 0.0, "floor_y": 0.0, "g": G}
         curves = dam_break_curves(r, geo)
         fluid = r.kind == 0
         kept = r.frame(-1, ["active"])["active"][fluid].all()
-    return curves, kept
+        return curves, kept, r.attrs["l0"], int(fluid.sum())
 
 
-@pytest.mark.validation
-def test_dam_break_3d_front_and_column_follow_martin_moyce(dam_break_3d, results_dir):
-    """The surge front (shifted by T + 0.175, as in 2D) and the residual column against Martin &
-    Moyce, over the full width of the tank: the figures and their bands are in
-    docs/validation.md (at this coarse a/l0 = 10 the front lags at late times)."""
+def _front_and_column(curves, results_dir, name):
+    """The front (shifted by T + 0.175, as in 2D) and the column against Martin & Moyce, their
+    table written to results_dir/name."""
     from pmps.post.analysis import (compare_column_height, compare_martin_moyce, load_reference,
                                     reference_path)
-    curves, kept = dam_break_3d
-    assert kept                                  # no particle left the domain by 0.56 s
     a = 0.25
     front = compare_martin_moyce(curves["time"], curves["front"], a,
                                  load_reference(reference_path("martin_moyce_1952_front_n2.csv")),
@@ -112,10 +108,50 @@ def test_dam_break_3d_front_and_column_follow_martin_moyce(dam_break_3d, results
     table += [f"| {T:.2f} | {Z:.2f} | {zs:.3f} | {es:+.1%} |" for T, Z, zs, es, _, _ in front]
     table += ["", "| tau | H experiment | H pmps 3D | difference |", "|---|---|---|---|"]
     table += [f"| {tau:.2f} | {H:.2f} | {h:.3f} | {d:+.3f} |" for tau, H, h, d, *_ in column]
-    write_report(results_dir, "dam_break_3d.md", table)
+    write_report(results_dir, name, table)
     assert len(front) >= 10 and len(column) >= 14
+    return front, column
+
+
+@pytest.fixture(scope="module")
+def dam_break_3d(tmp_path_factory):
+    """The 3D dam break (cases/dam_break_3d.toml: a = 0.25 m, n^2 = 2, the tank's full 0.15 m
+    width, l0 = a/10) to t = 0.56 s on 2 ranks: its front and column."""
+    return _run_dam_break_3d(tmp_path_factory.mktemp("db3d") / "dam_break_3d.h5")
+
+
+@pytest.mark.validation
+def test_dam_break_3d_front_and_column_follow_martin_moyce(dam_break_3d, results_dir):
+    """The surge front (shifted by T + 0.175, as in 2D) and the residual column against Martin &
+    Moyce, over the full width of the tank: the figures and their bands are in
+    docs/validation.md (at this coarse a/l0 = 10 the front lags at late times)."""
+    curves, kept, _, _ = dam_break_3d
+    assert kept                                  # no particle left the domain by 0.56 s
+    front, column = _front_and_column(curves, results_dir, "dam_break_3d.md")
     band("dam_break_3d_front", np.abs(front[:, 3]).max())
     band("dam_break_3d_column", np.abs(column[:, 3]).max())
+
+
+FINE_DAM_BREAK_3D = ["particles.spacing=0.0125", "domain.upper=[1.15,0.3,1.6]",
+                     "wall.1.size=[0.1,0.35,1.3]", "wall.2.size=[0.1,0.35,1.3]",
+                     "wall.3.size=[1.2,0.1,1.3]", "wall.4.size=[1.2,0.1,1.3]"]
+
+
+@pytest.mark.fine
+@pytest.mark.validation
+def test_fine_dam_break_3d_front_within_5_percent(tmp_path, results_dir):
+    """The 3D dam break at a/l0 = 20 (l0 = 12.5 mm, 9600 fluid particles; ./run.sh validate):
+    the surge front within 5 % of Martin & Moyce with the customary shift T + 0.175, as the 2D
+    dam break is at a/l0 = 24, and the residual column; figures and bands in docs/validation.md.
+    At this resolution the run-up on the far wall climbs past the case's walls (0.6 m) and
+    domain (0.8 m) by 0.52 s: walls to 1.2 m and the domain to 1.6 m keep every particle."""
+    curves, kept, l0, n = _run_dam_break_3d(tmp_path / "dam_break_3d_fine.h5", FINE_DAM_BREAK_3D)
+    assert kept and l0 == 0.0125 and n == 9600
+    front, column = _front_and_column(curves, results_dir, "dam_break_3d_fine.md")
+    error = np.abs(front[:, 3]).max()
+    band("fine_dam_break_3d_front", error)
+    band("fine_dam_break_3d_column", np.abs(column[:, 3]).max())
+    assert error <= 0.05
 
 
 @pytest.mark.validation
