@@ -109,6 +109,8 @@ README_ROWS = [
      "{fine_dam_break_3d_column:abs}", "Martin & Moyce 1952"),
     ("sloshing in 3D, 1440 particles (L/l0 = 20)", "first-mode period {sloshing_3d_period}",
      "linear theory"),
+    ("sloshing in 3D, L/l0 = 40, 11,520 particles (`./run.sh validate`)",
+     "first-mode period {fine_sloshing_3d_period}", "linear theory"),
     ("spherical drop in 3D", "Laplace pressure {laplace_spherical_drop} (not yet understood, "
      "see docs)", "2σ/R"),
     ("dam break against a box in 3D (SPHERIC test 2), 5280 particles",

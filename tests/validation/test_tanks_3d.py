@@ -178,19 +178,40 @@ def test_spherical_drop_laplace_pressure(tmp_path_factory, results_dir):
     band("laplace_spherical_drop", mean / expected - 1)
 
 
-@pytest.fixture(scope="module")
-def sloshing_3d(tmp_path_factory, results_dir):
-    """cases/sloshing_3d.toml (water 0.5 x 0.15 x 0.3 m, l0 = 2.5 cm, 1440 fluid particles): one
-    period of motion along x, then free sloshing to 3.5 s, on 2 ranks; its wall time."""
-    out = tmp_path_factory.mktemp("slosh3d") / "sloshing_3d.h5"
+def _run_sloshing_3d(out, sets=()):
+    """cases/sloshing_3d.toml (with --set `sets`) on the validation's ranks; its wall time."""
+    args = ["run", "cases/sloshing_3d.toml", "--out", out, "--quiet"]
+    for s in sets:
+        args += ["--set", s]
     start = clock.monotonic()
-    run_pmps(["run", "cases/sloshing_3d.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS,
-             timeout=900)
+    run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
     wall = clock.monotonic() - start
     with pmps.open(out) as res:
         return types.SimpleNamespace(
             attrs=res.attrs, kind=res.kind, time=res.times, probes=res.probes, wall=wall,
             **{name: res.series(name) for name in ("position", "active")})
+
+
+def _first_mode(r):
+    """The run completed, kept its particles and stayed finite; the damped sinusoid fitted to the
+    centre of mass along x after the forcing: (T, T1, amplitude, decay, fit rms, damping ratio)."""
+    from pmps.post.analysis import fit_damped_oscillation, sloshing_period
+    fluid = r.kind == 0
+    assert r.time[-1] == pytest.approx(3.5)                 # the run reached its end
+    assert r.active[:, fluid].all()                        # kept every particle
+    assert np.isfinite(r.position).all()
+    x_cm = r.position[:, fluid, 0].mean(axis=1)
+    free = r.time > 0.82
+    T1 = sloshing_period(0.5, 0.3, G)
+    T, a, decay, rms = fit_damped_oscillation(r.time[free], x_cm[free], T1)
+    return T, T1, a, decay, rms, decay / (2 * np.pi / T)
+
+
+@pytest.fixture(scope="module")
+def sloshing_3d(tmp_path_factory, results_dir):
+    """cases/sloshing_3d.toml (water 0.5 x 0.15 x 0.3 m, l0 = 2.5 cm, 1440 fluid particles): one
+    period of motion along x, then free sloshing to 3.5 s, on 2 ranks; its wall time."""
+    return _run_sloshing_3d(tmp_path_factory.mktemp("slosh3d") / "sloshing_3d.h5")
 
 
 @pytest.mark.slow
@@ -201,18 +222,11 @@ def test_sloshing_3d_first_mode_period(sloshing_3d, results_dir):
     centre of mass along x over 0.82-3.5 s gives the period and the damping ratio; the level
     gauges at the two end walls swing in opposition, each with the centre of mass. Figures and
     bands: docs/validation.md."""
-    from pmps.post.analysis import fit_damped_oscillation, sloshing_period
     r = sloshing_3d
     l0 = r.attrs["l0"]
     fluid = r.kind == 0
-    assert r.time[-1] == pytest.approx(3.5)                 # the run reached its end
-    assert r.active[:, fluid].all()                        # kept every particle
-    assert np.isfinite(r.position).all()
     x_cm = r.position[:, fluid, 0].mean(axis=1)
-    free = r.time > 0.82
-    T1 = sloshing_period(0.5, 0.3, G)
-    T, a, decay, rms = fit_damped_oscillation(r.time[free], x_cm[free], T1)
-    zeta = decay / (2 * np.pi / T)
+    T, T1, a, decay, rms, zeta = _first_mode(r)
     g = r.probes
     after = g.time > 0.82
     left, right = (g.values[n][after] - g.values[n][after].mean()
@@ -277,3 +291,24 @@ def test_sloshing_3d_stays_symmetric_across_the_width(sloshing_3d, results_dir):
     assert mirror < 1e-6 * l0
     assert off < 3 * 0.0082 * l0
     assert moment < 3 * 0.033 * l0
+
+
+@pytest.mark.fine
+@pytest.mark.validation
+def test_fine_sloshing_3d_first_mode_period(tmp_path, results_dir):
+    """The 3D sloshing at L/l0 = 40 (l0 = 12.5 mm, 11,520 fluid particles; ./run.sh validate):
+    the first mode's period against linear theory, as the 2D tank at the same L/l0; figures and
+    bands in docs/validation.md. Six minutes on 2 ranks, ten on one."""
+    r = _run_sloshing_3d(tmp_path / "sloshing_3d_fine.h5", ["particles.spacing=0.0125"])
+    assert r.attrs["l0"] == 0.0125 and (r.kind == 0).sum() == 11520
+    T, T1, a, decay, rms, zeta = _first_mode(r)
+    write_report(results_dir, "sloshing_3d_fine.md",
+                 f"3D sloshing at L/l0 = 40 ({r.wall:.0f} s wall time on {VALIDATION_RANKS} "
+                 f"rank(s)), first mode: period {T:.4f} s against linear theory {T1:.4f} s "
+                 f"({T / T1 - 1:+.2%}); centre-of-mass amplitude {a * 1e3:.2f} mm, decay "
+                 f"{decay:.2f} 1/s (damping ratio {zeta:.1%}), fit residual {rms * 1e3:.3f} mm")
+    assert rms < 0.1 * a
+    band("fine_sloshing_3d_period", T / T1 - 1)
+    # the fit's decay rates start at 0: at this resolution the mode damps by 0-2 % of critical
+    # (2 and 1 ranks), where L/l0 = 20 damps it by 6 %
+    assert 0.0 <= zeta < 0.05
