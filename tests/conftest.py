@@ -33,21 +33,23 @@ def pytest_configure(config):
     config.addinivalue_line("markers", "slow: left out of --quick (long mpiexec runs)")
 
 
+def _deselect(config, items, leave_out):
+    """Drop the items for which leave_out(item) holds, reported as deselected."""
+    keep, drop = [], []
+    for item in items:
+        (drop if leave_out(item) else keep).append(item)
+    if drop:
+        config.hook.pytest_deselected(items=drop)
+        items[:] = keep
+
+
 def pytest_collection_modifyitems(config, items):
     if not config.getoption("--fine"):
-        fine = [item for item in items if item.get_closest_marker("fine") is not None]
-        if fine:
-            config.hook.pytest_deselected(items=fine)
-            items[:] = [item for item in items if item.get_closest_marker("fine") is None]
+        _deselect(config, items, lambda item: item.get_closest_marker("fine") is not None)
     if config.getoption("--quick"):
-        keep, drop = [], []
-        for item in items:
-            path = Path(str(item.fspath)).resolve()
-            slow = item.get_closest_marker("slow") is not None
-            (drop if slow or (ROOT / "tests" / "validation") in path.parents else keep).append(item)
-        if drop:
-            config.hook.pytest_deselected(items=drop)
-            items[:] = keep
+        validation = ROOT / "tests" / "validation"
+        _deselect(config, items, lambda item: item.get_closest_marker("slow") is not None
+                  or validation in Path(str(item.fspath)).resolve().parents)
     # the tests that wait for background runs go last (a stable sort): the runs have the session
     items.sort(key=lambda item: bool(_background_of(item)))
 

@@ -6,9 +6,9 @@ A test calls `band(name, value)`: the live value must lie within
 
     half-width = max(3 |measured - v| over v in ranks1 and the variants, resolution)
 
-of the recorded one (`variants`: the same code's figure measured again, e.g. on another machine,
-whose compiled kernels round differently), so that its error stays within |measured| + half-width, the bound
-docs/validation.md tabulates. Every value a run gives is also written to
+of the recorded one (`variants`: the same code's figure measured again, e.g. on another
+machine, whose compiled kernels round differently), so that its error stays within
+|measured| + half-width, the bound docs/validation.md tabulates. Every value a run gives is also written to
 results/tests/figures_ranks{N}.json; after a deliberate change of the physics,
 
     python3 tests/validation/figures.py --update      (after PMPS_FIGURES=record ./run.sh test
@@ -90,7 +90,8 @@ README_ROWS = [
      "{dam_break_column:abs}", "Martin & Moyce 1952 (MPS-Basic: 6.5–7.6 %)"),
     ("Lobovsky dam break, H = 0.3 m, 7200 particles",
      "impact at the lowest sensor within 0.24 t√(g/H) of the measured, its quasi-static pressure "
-     "within 8 %; gauge noise far above the 10 % a smooth pressure would give", "Lobovsky et al. 2014"),
+     "within 8 %; gauge noise far above the 10 % a smooth pressure would give",
+     "Lobovsky et al. 2014"),
     ("still tank, 0.3 m, 2 s", "bottom pressure {hydrostatic_mean} of ρ g h, noise "
      "{hydrostatic_noise:abs}", "hydrostatics"),
     ("sloshing, 960 particles (L/l0 = 40)", "first-mode period {sloshing_period}", "linear theory"),
@@ -136,9 +137,8 @@ def readme_table():
         names, _, how = m.group(1).partition(":")
         names = names.split(",")
         if how == "range":
-            lo, hi = sorted(figs[n]["measured"] for n in names)[::len(names) - 1]
-            unit = figs[names[0]]["unit"]
-            return f"{lo:.3f}–{hi:.3f} {unit}"
+            values = [figs[n]["measured"] for n in names]
+            return f"{min(values):.3f}–{max(values):.3f} {figs[names[0]]['unit']}"
         if how == "largest":
             n = max(names, key=lambda n: abs(figs[n]["measured"]))
             return _readme_value(figs[n], figs[n]["measured"], size=True)

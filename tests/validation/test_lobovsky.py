@@ -3,8 +3,8 @@ measured pressures on the downstream wall (cases/dam_break_lobovsky.toml; the da
 sources in tests/reference/lobovsky_2014_h300_sensors.csv and lobovsky_2014_h300_curves.csv).
 
 One run, 2 ranks, to t* = t sqrt(g/H) = 5.6 (the case's end is t* = 6; the last measure, the
-noise to t* = 5.5 about a 20 ms running mean, needs 10 ms past it). Per sensor (gauges at the sensors' centres, their
-averaging the particles whose patch meets the 4.2 mm sensor): the arrival of the impact (the
+noise to t* = 5.5 about a 20 ms running mean, needs 10 ms past it). Per sensor (gauges at the
+sensors' centres, their averaging the particles whose patch meets the 4.2 mm sensor): the arrival of the impact (the
 1 ms running mean first at p* = p/(rho g H) = 0.1), the peak of the 1 ms running mean in the
 impact (t* up to 3.5) against the median and 2.5-97.5 % percentiles of the measured peaks, the
 20 ms running mean at t* = 4 and 5 against the measured curve there, and the step-to-step noise

@@ -212,8 +212,9 @@ def test_sloshing_first_mode_period(sloshing, results_dir):
     sinusoid fitted to it over 0.82-4 s gives the period. Measured: -1.6 % (2 ranks, A = 2 and
     4 mm), -2.7 % (1 rank, 4 mm), -3.0 % (6 mm, where the softening of a finite amplitude adds);
     the same code run again on 2026-12-21 -3.2 % (2 ranks) and -3.4 % (1 rank), round-off of
-    another machine: the band (figures.toml) holds all of them. MPS damps the mode by 4-6 % of critical; the laminar boundary layers of
-    water in a tank this size would give a few tenths of a percent."""
+    another machine: the band (figures.toml) holds all of them. MPS damps the mode by 4-6 % of
+    critical; the laminar boundary layers of water in a tank this size would give a few tenths
+    of a percent."""
     from pmps.post.analysis import fit_damped_oscillation, sloshing_period
     r = sloshing
     fluid = r.kind == 0

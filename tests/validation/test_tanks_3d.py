@@ -80,8 +80,8 @@ def _run_dam_break_3d(out, sets=()):
     validation's ranks: its front and column curves, whether it kept its particles, l0."""
     from pmps.post.analysis import dam_break_curves, dam_break_geometry
     args = ["run", "cases/dam_break_3d.toml", "--out", out, "--quiet", "--end-time", "0.56"]
-    for s in sets:
-        args += ["--set", s]
+    if sets:
+        args += ["--set", *sets]
     run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
     with pmps.open(out) as r:
         geo = dam_break_geometry(r.case)
@@ -181,8 +181,8 @@ def test_spherical_drop_laplace_pressure(tmp_path_factory, results_dir):
 def _run_sloshing_3d(out, sets=()):
     """cases/sloshing_3d.toml (with --set `sets`) on the validation's ranks; its wall time."""
     args = ["run", "cases/sloshing_3d.toml", "--out", out, "--quiet"]
-    for s in sets:
-        args += ["--set", s]
+    if sets:
+        args += ["--set", *sets]
     start = clock.monotonic()
     run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
     wall = clock.monotonic() - start
