@@ -385,9 +385,17 @@ class Simulation:
                                        scale * shift, rows_local, pc_radius, offset,
                                        offset + n_rows, self.pressure_solver.index_like,
                                        self.space)
-            source = self.source.term(self, dt, n_now, n_star, div)
+            source = self.source.term(self, dt, n_now, n_star, div)[unknown_centre]
+            # a domain with no free-surface particle (a closed box) fixes the pressure only up to
+            # a constant (every row of the matrix sums to the compressibility term): the source's
+            # mean would pile onto that constant step after step, the clipping of negative
+            # pressures would ratchet it up, and CG, whose tolerance is relative, would stop
+            # resolving the differences under it (a drop in a closed box reached 5 MPa in 20 ms)
+            closed = self.decomp.sum(int(np.count_nonzero(surface))) == 0 and n_global > 0
+            if closed:
+                source = source - self.decomp.sum(float(source.sum())) / n_global
             p_old = L["pressure"][c[unknown_centre]]
-            rhs = -scale * (source[unknown_centre] - shift * p_old)
+            rhs = -scale * (source - shift * p_old)
         with self.phases("ppe_solve"):
             try:
                 p_rows = self.pressure_solver.solve(a_csr, pc_csr if pc_radius > 0 else None, rhs,
@@ -396,6 +404,9 @@ class Simulation:
                 raise SolverError(f"step {self.step_count + 1}, t = {self.time + dt:.6g} s: {e}") from None
         with self.phases("rest"):
             self.cg_iterations = self.pressure_solver.iterations
+            if closed:
+                # the gauge of a closed domain: its lowest pressure is zero
+                p_rows = p_rows + self.decomp.max(-float(p_rows.min()) if p_rows.size else -np.inf)
             p = np.zeros(self.n_local)
             p[c[unknown_centre]] = p_rows
             if self.clip_negative:

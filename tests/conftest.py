@@ -76,6 +76,9 @@ def pmps_env():
     # mpiexec binds rank 0 to core 0 in every job it starts, so runs started side by side
     # (the sessile drops) would share one core while the other stays idle
     env.setdefault("OMPI_MCA_hwloc_base_binding_policy", "none")
+    # the suite's ranks share one machine: Open MPI's shared-memory transport (ob1 with vader);
+    # probing for UCX's network transports first cost 0.25 s of every mpiexec's start
+    env.setdefault("OMPI_MCA_pml", "ob1")
     env.setdefault("MPLBACKEND", "Agg")
     return env
 

@@ -198,6 +198,14 @@ def drop_inside_pressure(time, position, pressure, fluid, l0, margin=4.0, t_from
     return float(R), per_frame, float(per_frame[np.asarray(time) >= t_from].mean())
 
 
+def block_standard_error(values, blocks=4):
+    """The standard error of the mean of a time series whose neighbouring samples are
+    correlated (a drop's pressure oscillates over many frames): the series cut into `blocks`
+    consecutive blocks, the standard deviation of the block means over sqrt(blocks)."""
+    means = np.array([b.mean() for b in np.array_split(np.asarray(values, float), blocks)])
+    return float(means.std(ddof=1) / np.sqrt(blocks))
+
+
 def linear_fit(x, y):
     """Slope and intercept of the least-squares line y = a x + b."""
     a, b = np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)

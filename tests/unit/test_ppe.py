@@ -259,3 +259,36 @@ def test_large_solves_let_go_of_boomeramg_and_the_operators(monkeypatch, pc, rel
     assert held == ((-1, -1) if released else (n, n))
     assert np.max(np.abs(first - exact)) < 1e-8 * exact.max()
     assert np.array_equal(first, again)
+
+
+def test_eisenstat_solves_rows_that_repeat_their_columns():
+    """Pairs of particles that see only each other give runs of rows with the same columns
+    (inodes, in PETSc's terms). PETSc 3.18's Eisenstat preconditioner with omega != 1, pmps's
+    choice for small systems on one rank, crashed (SEGV) on such a matrix; the solver's matrices
+    are built without inodes. The solve runs in a child process: a crash fails this test
+    instead of ending the suite."""
+    import subprocess
+    import sys
+    from conftest import ROOT, pmps_env
+    code = """
+import numpy as np
+from mpi4py import MPI
+from pmps.parallel.petsc import init
+init([])
+from pmps.physics.pressure.solve import PressureSolver
+pairs = 3
+block = np.array([[2.0, -0.4], [-0.4, 2.0]])
+rp = np.arange(0, 4 * pairs + 1, 2)
+cols = np.repeat(np.arange(2 * pairs).reshape(pairs, 2), 2, axis=0).ravel()
+vals = np.tile(block.ravel(), pairs)
+rhs = np.arange(1.0, 2 * pairs + 1)
+s = PressureSolver(MPI.COMM_SELF)
+assert s.pc_type(2 * pairs) == "eisenstat", s.pc_type(2 * pairs)
+p = s.solve((rp, cols, vals), None, rhs, np.zeros(2 * pairs), 2 * pairs)
+exact = np.linalg.solve(np.kron(np.eye(pairs), block), rhs)
+print("error", np.abs(p - exact).max())
+"""
+    r = subprocess.run([sys.executable, "-c", code], cwd=ROOT, env=pmps_env(),
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert float(r.stdout.split()[-1]) < 1e-6

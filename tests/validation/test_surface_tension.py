@@ -15,6 +15,7 @@ from pmps.io.output import read_frames
 
 G = 9.81
 SIGMA_ETHANOL, RHO_ETHANOL = 0.02361, 797.88
+CIRCLE_SETTLED = 0.05   # [s]: from here the circular drop's inside pressure is averaged
 
 
 def run(tmp_path_factory, name, *sets, end=None):
@@ -36,8 +37,8 @@ def ethanol(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def circular(tmp_path_factory):
-    """The still circular drop, R = 2 mm, l0 = 0.2 mm (316 particles), to 0.02 s."""
-    return run(tmp_path_factory, "circular_drop", "particles.spacing=0.0002", end=0.02)
+    """The still circular drop, R = 2 mm, l0 = 0.2 mm (316 particles), to 0.2 s (the case's end)."""
+    return run(tmp_path_factory, "circular_drop", "particles.spacing=0.0002")
 
 
 @pytest.fixture(scope="module")
@@ -92,14 +93,20 @@ def test_circular_drop_laplace_pressure(circular, results_dir):
     r = circular
     l0 = r.attrs["l0"]
     fluid = r.kind == 0
-    from pmps.post.analysis import drop_inside_pressure
-    # R of the circle of the particles' area; the pressure more than 4 l0 inside, t >= 5 ms
-    R, inside, mean = drop_inside_pressure(r.time, r.position, r.pressure, fluid, l0)
+    from pmps.post.analysis import block_standard_error, drop_inside_pressure
+    # R of the circle of the particles' area; the pressure more than 4 l0 inside, averaged from
+    # SETTLED on: the drop's pressure oscillates for tens of ms (over 5-20 ms its mean is
+    # +4 % with a standard error of 9 %)
+    R, inside, mean = drop_inside_pressure(r.time, r.position, r.pressure, fluid, l0,
+                                           t_from=CIRCLE_SETTLED)
+    error = block_standard_error(inside[r.time >= CIRCLE_SETTLED])
     expected = SIGMA_ETHANOL / R
     lines = ["| t [ms] | p inside [Pa] |", "|---|---|"]
     lines += [f"| {t * 1e3:.0f} | {p:.2f} |" for t, p in zip(r.time, inside)]
-    lines.append(f"\ntime-averaged (t >= 5 ms) pressure more than 4 l0 inside: {mean:.2f} Pa vs "
-                 f"sigma/R = {expected:.2f} Pa (R = {R * 1e3:.3f} mm): {mean / expected - 1:+.1%}")
+    lines.append(f"\ntime-averaged (t >= {CIRCLE_SETTLED * 1e3:.0f} ms) pressure more than 4 l0 "
+                 f"inside: {mean:.2f} Pa vs sigma/R = {expected:.2f} Pa (R = {R * 1e3:.3f} mm): "
+                 f"{mean / expected - 1:+.1%} (standard error of the mean, from 4 blocks: "
+                 f"{error / expected:.1%})")
     write_report(results_dir, "circular_drop_laplace.md", "\n".join(lines))
     assert r.active[:, fluid].all()
     band("laplace_circular_drop", mean / expected - 1)
@@ -249,7 +256,10 @@ def test_drop_in_liquid_laplace_pressure(tmp_path_factory, results_dir, sets, la
     """A circular drop of A at rest in B (closed box, no gravity), R = 10 l0: the pressure
     jump p_A - p_B is Laplace's sigma_AB / R, time-averaged over 8-20 ms. Measured (2 ranks):
     +4.1 % (equal densities), -0.2 % (outer liquid denser), +12.1 % (drop denser: a bias of
-    the denser drop not found yet; +11 % to +13 % for windows from 5 or 10 ms). Bands:
+    the denser drop not found yet; +11 % to +13 % for windows from 5 or 10 ms); the standard
+    errors of these means are 1-2 %, and the jump swings with the drop's slow oscillation (with
+    equal densities +13 % over 20-50 ms, -0.2 % over 50-80 ms). With the outer liquid denser the
+    interface goes unstable after 37 ms (docs/validation.md), so the window ends at 20 ms. Bands:
     tests/validation/figures.toml (the 1-rank variant sets their width, docs/validation.md),
     and the run completes, keeps its particles and stays finite."""
     r = run(tmp_path_factory, "drop_in_liquid", *sets, end=0.02)
@@ -260,8 +270,11 @@ def test_drop_in_liquid_laplace_pressure(tmp_path_factory, results_dir, sets, la
     expected = SIGMA_AB / R
     lines = [f"drop in liquid, {label}", "| t [ms] | p_A - p_B [Pa] |", "|---|---|"]
     lines += [f"| {t * 1e3:.1f} | {d:.2f} |" for t, d in rows[::2]]
+    from pmps.post.analysis import block_standard_error
+    error = block_standard_error([d for t, d in rows if t >= 0.008])
     lines.append(f"\ntime-averaged (t >= 8 ms) jump {jump:.2f} Pa vs sigma_AB/R = {expected:.2f} Pa "
-                 f"(R = {R * 1e3:.3f} mm): {jump / expected - 1:+.1%}")
+                 f"(R = {R * 1e3:.3f} mm): {jump / expected - 1:+.1%} (standard error of the mean, "
+                 f"from 4 blocks: {error / expected:.1%})")
     write_report(results_dir, f"drop_in_liquid_laplace_{label.split()[0]}.md", "\n".join(lines))
     band(f"drop_in_liquid_{label.split()[0]}", jump / expected - 1)
 

@@ -158,22 +158,28 @@ def test_fine_dam_break_3d_front_within_5_percent(tmp_path, results_dir):
 def test_spherical_drop_laplace_pressure(tmp_path_factory, results_dir):
     """A still ethanol sphere (cases/spherical_drop.toml: R = 8 l0, the curvature model with the
     3D quadric fit) holds Laplace's 2 sigma / R inside (R of the particles' volume): the
-    pressure more than 4 l0 inside, averaged over t >= 5 ms; no particle lost."""
+    pressure more than 4 l0 inside, averaged over 20-60 ms (it settles in about 20 ms; over
+    5-20 ms its mean is 10 % lower, with a standard error of 7 %); no particle lost."""
     out = tmp_path_factory.mktemp("drop3d") / "spherical_drop.h5"
     run_pmps(["run", "cases/spherical_drop.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS,
              timeout=900)
     with pmps.open(out) as res:
         l0, kind, time = res.attrs["l0"], res.kind, res.times
         position, pressure, active = (res.series(n) for n in ("position", "pressure", "active"))
-    from pmps.post.analysis import drop_inside_pressure
+    from pmps.post.analysis import block_standard_error, drop_inside_pressure
     fluid = kind == 0
-    R, inside, mean = drop_inside_pressure(time, position, pressure, fluid, l0)
+    settled = 0.02
+    R, inside, mean = drop_inside_pressure(time, position, pressure, fluid, l0, t_from=settled)
+    error = block_standard_error(inside[time >= settled])
     expected = 2 * 0.02361 / R
     lines = ["| t [ms] | p inside [Pa] |", "|---|---|"]
     lines += [f"| {t * 1e3:.0f} | {p:.2f} |" for t, p in zip(time, inside)]
-    lines.append(f"\ntime-averaged (t >= 5 ms) pressure more than 4 l0 inside: {mean:.2f} Pa vs "
-                 f"2 sigma/R = {expected:.2f} Pa (R = {R * 1e3:.3f} mm): {mean / expected - 1:+.1%}")
+    lines.append(f"\ntime-averaged (t >= {settled * 1e3:.0f} ms) pressure more than 4 l0 inside: "
+                 f"{mean:.2f} Pa vs 2 sigma/R = {expected:.2f} Pa (R = {R * 1e3:.3f} mm): "
+                 f"{mean / expected - 1:+.1%} (standard error of the mean, from 4 blocks: "
+                 f"{error / expected:.1%})")
     write_report(results_dir, "spherical_drop_laplace.md", "\n".join(lines))
+    assert time[-1] >= 0.06 - 1e-9
     assert active[:, fluid].all()
     band("laplace_spherical_drop", mean / expected - 1)
 

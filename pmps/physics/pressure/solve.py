@@ -150,6 +150,10 @@ class PressureSolver:
         M = PETSc.Mat().createAIJWithArrays(size=((m, n_global), (m, n_global)), csr=data,
                                             comm=self.comm)
         M.setOption(PETSc.Mat.Option.SYMMETRIC, True)
+        # no inodes (runs of rows with the same columns, e.g. two particles that see only each
+        # other): PETSc 3.18's Eisenstat PC with omega != 1 crashes (SEGV) on an inode matrix, in
+        # MatMultDiagonalBlock_SeqAIJ_Inode; a particle matrix seldom has inodes to speed up
+        M.setOption(PETSc.Mat.Option.USE_INODES, False)
         M.assemble()
         return M
 
