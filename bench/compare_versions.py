@@ -75,7 +75,7 @@ def driver(size, from_time, n=None):
         while not (ready / "go").exists():
             time.sleep(0.05)
     comm.Barrier()
-    os.getsid(0)             # a marker for callgrind's --dump-before=getsid (see _instructions)
+    os.getsid(0)             # a marker for callgrind's --dump-before=getsid (see `counted`)
     start = time.perf_counter()
     for k in range(n):
         t0 = time.perf_counter()
@@ -91,26 +91,39 @@ def driver(size, from_time, n=None):
                           "fluid": int(sim.fluid_count0)}), flush=True)
 
 
-def worker(tree, size, ranks, t0):
-    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(Path(tree) / ".numba_cache"))
-    cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, os.path.abspath(__file__),
-           "--driver", size, str(t0)]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tree)
-    if r.returncode != 0:
-        sys.exit(f"{tree}: {' '.join(cmd)} failed:\n{r.stderr}")
-    line = [ln for ln in r.stdout.splitlines() if ln.lstrip().startswith("{")][-1]
+def _tree_env(tree, **extra):
+    """The environment in which the driver runs a tree's pmps (and its own Numba cache)."""
+    return dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(Path(tree) / ".numba_cache"),
+                **extra)
+
+
+def _driver_result(stdout):
+    """The driver's JSON line, the last one its rank 0 printed."""
+    line = [ln for ln in stdout.splitlines() if ln.lstrip().startswith("{")][-1]
     return json.loads(line[line.index("{"):])
 
 
+def _flow(row):
+    return "start" if row[2] == 0 else f"developed (t = {row[2]:g} s)"
+
+
+def worker(tree, size, ranks, t0):
+    cmd = ["mpiexec", "--quiet", "-n", str(ranks), sys.executable, os.path.abspath(__file__),
+           "--driver", size, str(t0)]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=_tree_env(tree), cwd=tree)
+    if r.returncode != 0:
+        sys.exit(f"{tree}: {' '.join(cmd)} failed:\n{r.stderr}")
+    return _driver_result(r.stdout)
+
+
 def counted(tree, size, ranks, t0, workdir):
-    """Run one row under callgrind (its files in workdir, a fresh directory): per rank (instructions outside MPI, inside MPI, MPI calls by
-    name) in the timed steps, and the number of fluid particles."""
-    env = dict(os.environ, PYTHONPATH=str(tree), NUMBA_CACHE_DIR=str(Path(tree) / ".numba_cache"),
-               PYTHONHASHSEED="0")
+    """Run one row under callgrind (its files in workdir, a fresh directory): per rank
+    (instructions outside MPI, inside MPI, MPI calls by name) in the timed steps, and the number
+    of fluid particles."""
     stem = Path(workdir) / f"{Path(tree).name}.{size}.{ranks}.{t0:g}"
     ready = Path(f"{stem}.ready")
     ready.mkdir()
-    env["PMPS_CALLGRIND_READY"] = str(ready)
+    env = _tree_env(tree, PYTHONHASHSEED="0", PMPS_CALLGRIND_READY=str(ready))
     # instrumented only from the timed steps' eve: the set-up and the run to t0 go at the speed of
     # Valgrind without instrumentation (a few times native)
     cmd = ["mpiexec", "--quiet", "-n", str(ranks), "valgrind", "--tool=callgrind",
@@ -129,8 +142,7 @@ def counted(tree, size, ranks, t0, workdir):
     out, err = proc.communicate()
     if proc.returncode != 0:
         sys.exit(f"{tree}: {' '.join(cmd)} failed:\n{err[-3000:]}")
-    line = [ln for ln in out.splitlines() if ln.lstrip().startswith("{")][-1]
-    fluid = json.loads(line[line.index("{"):])["fluid"]
+    fluid = _driver_result(out)["fluid"]
     # each rank's second dump holds the timed steps (the first: up to the first marker)
     return [_callgrind_counts(f) for f in sorted(glob.glob(f"{stem}.*.2"))], fluid
 
@@ -190,8 +202,7 @@ def main_instructions(a, rows):
         wo, wn = (max(w for w, _, _ in x) / steps / fluid for x in (o, n))
         co, cn = (sum(sum(c.values()) for _, _, c in x) / len(x) / steps for x in (o, n))
         mo, mn = (sum(m for _, m, _ in x) / len(x) / steps / fluid for x in (o, n))
-        flow = "start" if row[2] == 0 else f"developed (t = {row[2]:g} s)"
-        lines.append(f"| {row[0]} | {row[1]} | {flow} | {steps} | {wo:.0f} | {wn:.0f} | "
+        lines.append(f"| {row[0]} | {row[1]} | {_flow(row)} | {steps} | {wo:.0f} | {wn:.0f} | "
                      f"{wn / wo:.4f} | {co:.1f} → {cn:.1f} | {mo:.0f} → {mn:.0f} |")
     Path(a.out).write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
@@ -254,8 +265,7 @@ def main():
         n = [r["median"] for r in runs[(row, "new")]]
         om = min(r["mean"] for r in runs[(row, "old")])
         nm = min(r["mean"] for r in runs[(row, "new")])
-        flow = "start" if row[2] == 0 else f"developed (t = {row[2]:g} s)"
-        lines.append(f"| {row[0]} | {row[1]} | {flow} | {min(o):.2f} | {min(o):.2f}–{max(o):.2f} "
+        lines.append(f"| {row[0]} | {row[1]} | {_flow(row)} | {min(o):.2f} | {min(o):.2f}–{max(o):.2f} "
                      f"| {min(n):.2f} | {min(n):.2f}–{max(n):.2f} | {min(n) / min(o):.3f} "
                      f"| {nm / om:.3f} |")
     # how far the same code's runs scatter on this machine in this sitting: a new/old ratio

@@ -370,7 +370,7 @@ class Simulation:
             unknown_centre = ~surface
             rows_local = np.full(c.size, -1, np.int64)
             n_rows = int(np.count_nonzero(unknown_centre))
-            offset, n_global = self.decomp.exscan_offset(n_rows)
+            offset, n_global, n_surface = self.decomp.exscan_offset(n_rows, c.size - n_rows)
             rows_local[unknown_centre] = np.arange(n_rows)
             unknown = np.full(self.n_local, -1, np.int64)
             unknown[c[unknown_centre]] = offset + np.arange(n_rows)
@@ -391,7 +391,7 @@ class Simulation:
             # mean would pile onto that constant step after step, the clipping of negative
             # pressures would ratchet it up, and CG, whose tolerance is relative, would stop
             # resolving the differences under it (a drop in a closed box reached 5 MPa in 20 ms)
-            closed = self.decomp.sum(int(np.count_nonzero(surface))) == 0 and n_global > 0
+            closed = n_surface == 0 and n_global > 0
             if closed:
                 source = source - self.decomp.sum(float(source.sum())) / n_global
             p_old = L["pressure"][c[unknown_centre]]

@@ -134,8 +134,10 @@ class SlabDecomposition:
         from mpi4py import MPI
         return self.comm.allreduce(value, op=MPI.MAX)
 
-    def exscan_offset(self, count):
-        """Global offset of this rank's first item when every rank has `count` items."""
-        counts = self.comm.allgather(int(count))
-        return int(sum(counts[: self.rank])), int(sum(counts))
+    def exscan_offset(self, count, also=0):
+        """Global offset of this rank's first item when every rank has `count` items, their
+        total, and the total over the ranks of `also` (a second count, in the same allgather)."""
+        counts = self.comm.allgather((int(count), int(also)))
+        return (sum(c for c, _ in counts[: self.rank]), sum(c for c, _ in counts),
+                sum(a for _, a in counts))
 

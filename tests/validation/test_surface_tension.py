@@ -10,7 +10,8 @@ import pytest
 
 from conftest import VALIDATION_RANKS, run_pmps, write_report
 from figures import band
-from pmps.post.analysis import lamb_period, linear_fit, mode_amplitude, zero_crossings
+from pmps.post.analysis import (block_standard_error, drop_inside_pressure, lamb_period,
+                                 linear_fit, mode_amplitude, zero_crossings)
 from pmps.io.output import read_frames
 
 G = 9.81
@@ -93,7 +94,6 @@ def test_circular_drop_laplace_pressure(circular, results_dir):
     r = circular
     l0 = r.attrs["l0"]
     fluid = r.kind == 0
-    from pmps.post.analysis import block_standard_error, drop_inside_pressure
     # R of the circle of the particles' area; the pressure more than 4 l0 inside, averaged from
     # SETTLED on: the drop's pressure oscillates for tens of ms (over 5-20 ms its mean is
     # +4 % with a standard error of 9 %)
@@ -270,7 +270,6 @@ def test_drop_in_liquid_laplace_pressure(tmp_path_factory, results_dir, sets, la
     expected = SIGMA_AB / R
     lines = [f"drop in liquid, {label}", "| t [ms] | p_A - p_B [Pa] |", "|---|---|"]
     lines += [f"| {t * 1e3:.1f} | {d:.2f} |" for t, d in rows[::2]]
-    from pmps.post.analysis import block_standard_error
     error = block_standard_error([d for t, d in rows if t >= 0.008])
     lines.append(f"\ntime-averaged (t >= 8 ms) jump {jump:.2f} Pa vs sigma_AB/R = {expected:.2f} Pa "
                  f"(R = {R * 1e3:.3f} mm): {jump / expected - 1:+.1%} (standard error of the mean, "
