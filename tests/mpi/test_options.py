@@ -22,6 +22,7 @@ STILL = {                                      # name -> overrides of cases/hydr
     "defaults": [],
     "koshizuka_oka": ["method.gradient=koshizuka_oka"],
     "neighbour_count": ["method.surface_detector=neighbour_count"],
+    "first_moment": ["method.surface_detector=first_moment", "method.re_gradient=2.1"],
     "preconditioner_radius_0": ["solver.preconditioner_radius=0"],
     "re_laplacian_2.1": ["method.re_laplacian=2.1"],
     "source_original": ["method.source=original"],

@@ -280,7 +280,7 @@ def test_piston_no_travel(tmp_path):
     ('size = [0.35, 0.05]', 'size = [0.35, 0.05]\ncondition = "sticky"', "wall.0.condition", '"no-slip", "slip"'),
     ("spacing = 0.01", 'spacing = 0.01\n[method]\nsource = "magic"', "method.source", '"mixed", "error_compensating", "higher_order", "original"'),
     ("spacing = 0.01", 'spacing = 0.01\n[method]\nsurface_detector = "x"', "method.surface_detector",
-     '"number_density", "neighbour_count"'),
+     '"number_density", "first_moment", "neighbour_count"'),
     ("spacing = 0.01", 'spacing = 0.01\n[output]\nfields = ["position", "colour"]', "output.fields", '"pressure"'),
     ("spacing = 0.01", 'spacing = 0.01\n[time]\ncourant = 1.5', "time.courant", "(0, 1]"),
 ])

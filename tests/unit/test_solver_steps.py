@@ -166,3 +166,79 @@ def test_tank_motion_body_force_in_3d():
     fluid = sim.centres[sim.local["kind"][sim.centres] == FLUID]
     assert len(fluid) == 20 * 6 * 12
     assert np.allclose(acc[fluid], [A * w * w, 0.0, -g], rtol=0, atol=1e-12)
+
+
+def _moment_rows(pos, re):
+    """Brute-force neighbour rows (every other particle within re) of every particle."""
+    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
+    near = (d < re) & (d > 0)
+    counts = near.sum(axis=1)
+    end = np.cumsum(counts)
+    return end - counts, end, np.flatnonzero(near.ravel()) % len(pos)
+
+
+@pytest.mark.parametrize("dim, n, flat, vacancy", [(2, 11, 0.4365, 0.171), (3, 9, 0.3079, 0.064)])
+def test_first_moment_of_lattice_neighbourhoods(dim, n, flat, vacancy):
+    """The first_moment detector's measure |sum w r_ij| / sum w |r_ij| (re = 2.1 l0) against the
+    same sums written out with numpy on a jittered lattice (to 1e-12), and on the ideal lattice:
+    0 inside, a flat surface's value (in 2D by hand: 2.17 / 4.972 = 0.4365), and for the
+    particles around an interior vacancy at most `vacancy`, below the default threshold 0.2 that
+    a flat surface exceeds."""
+    from pmps.physics.pressure.free_surface.first_moment import first_moment
+    rng = np.random.default_rng(7)
+    grid = np.stack(np.meshgrid(*[np.arange(n)] * dim, indexing="ij"), -1).reshape(-1, dim) * 1.0
+
+    def moment(pos):
+        start, end, idx = _moment_rows(pos, 2.1)
+        out = np.zeros(len(pos))
+        first_moment(pos, np.arange(len(pos), dtype=np.int64), start, end, idx, 2.1, out, space(dim))
+        return out
+
+    jittered = grid + rng.uniform(-0.1, 0.1, grid.shape)
+    r = jittered[None] - jittered[:, None]
+    dist = np.linalg.norm(r, axis=2)
+    w = np.where((dist > 0) & (dist < 2.1), 2.1 / np.where(dist > 0, dist, 1) - 1, 0.0)
+    expect = np.linalg.norm((w[..., None] * r).sum(axis=1), axis=1) / (w * dist).sum(axis=1)
+    assert np.allclose(moment(jittered), expect, rtol=0, atol=1e-12)
+
+    m = moment(grid)
+    middle = np.all((grid >= 3) & (grid <= n - 4), axis=1)
+    top = (grid[:, -1] == n - 1) & np.all((grid[:, :-1] >= 3) & (grid[:, :-1] <= n - 4), axis=1)
+    assert np.abs(m[middle]).max() < 1e-12
+    assert np.allclose(m[top], flat, atol=5e-5)
+    centre = np.all(grid == n // 2, axis=1)
+    holed = grid[~centre]
+    around = np.linalg.norm(holed - n // 2, axis=1) < 2.1
+    m_holed = moment(holed)
+    assert m_holed[around].max() == pytest.approx(vacancy, abs=1e-3)
+    assert m_holed[around].max() < 0.2 < flat
+
+
+def test_first_moment_detector_needs_both_conditions(still_tank):
+    """A particle is free surface under first_moment only where n* < beta n0 and its moment
+    exceeds surface_moment: the block's top row (low n*, lopsided) is; the particles around an
+    interior vacancy (n* as low, the neighbourhood nearly symmetric) are not; and the top row is
+    not when its n* is given as n0."""
+    from types import SimpleNamespace
+    from pmps.physics.pressure.free_surface import DETECTORS
+    sim0 = still_tank
+    l0 = sim0.l0
+    i, j = np.meshgrid(np.arange(-10, 11), np.arange(-10, 1), indexing="ij")
+    keep = ~((i == 0) & (j == -5))
+    pos = np.stack([i[keep], j[keep]], axis=1) * l0 * 1.0
+    c = np.flatnonzero((np.abs(pos[:, 0]) < 6 * l0) & (pos[:, 1] > -9 * l0)).astype(np.int64)
+    short = sim0.neighbours.short_radius
+    ip, ix, se = neighbour_list(pos, np.ones(len(pos), np.bool_), c, short, short)
+    nd = np.zeros(len(pos))
+    counts = number_density(pos, c, ip[:-1], ip[1:], ix, sim0.re_nd, nd, sim0.space)
+    rows = SimpleNamespace(short_rows=lambda: (ip[:-1], ip[1:], ix))
+    sim = SimpleNamespace(case=sim0.case, n0=sim0.n0, re_nd=sim0.re_nd, space=sim0.space,
+                          centres=c, local={"position": pos}, neighbours=rows)
+    detector = DETECTORS.create("first_moment", sim)
+    surface = detector.detect(sim, nd[c], counts)
+    top = pos[c, 1] == 0
+    hole = (np.linalg.norm(pos[c] - np.array([0, -5 * l0]), axis=1) < 1.5 * l0)
+    low = nd[c] < 0.97 * sim0.n0
+    assert low[hole].all() and low[top].all()       # the number-density test flags both
+    assert np.array_equal(surface, top)
+    assert not detector.detect(sim, np.where(top, sim0.n0, nd[c]), counts).any()

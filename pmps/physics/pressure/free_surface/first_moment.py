@@ -1,0 +1,53 @@
+"""The number-density test with a condition on the neighbourhood's first moment, after the
+asymmetry condition of Khayyer, Gotoh & Shao (2009, Appl. Ocean Res. 31:111)."""
+import numpy as np
+from numba import njit
+
+from pmps.core.kernel import separation, weight
+from pmps.core.schema import Key, in_range
+from pmps.core.vector import add, dot, scale, zero
+from pmps.physics.pressure.free_surface import DETECTORS, FreeSurfaceDetector
+
+
+@njit(cache=True)
+def first_moment(pos, centres, start, end, indices, re, out, dim):
+    """out[k] = |sum_j w_ij r_ij| / sum_j w_ij |r_ij| for centre k over every neighbour kind
+    within re, r_ij = r_j - r_i: 0 where the neighbours surround i evenly, 1 where they all lie
+    in one direction (1 as well for a particle with no neighbour)."""
+    for k in range(centres.shape[0]):
+        i = centres[k]
+        moment = zero(dim)
+        total = 0.0
+        for q in range(start[k], end[k]):
+            j = indices[q]
+            r_ij, r2, r = separation(pos, i, j, dim)
+            w = weight(r, re)
+            moment = add(moment, scale(w, r_ij))
+            total += w * r
+        out[k] = np.sqrt(dot(moment, moment)) / total if total > 0.0 else 1.0
+
+
+@DETECTORS.register("first_moment")
+class FirstMomentDetector(FreeSurfaceDetector):
+    """n* < beta n0 (the case's surface_beta) and a lopsided neighbourhood: the first moment
+    |sum w r_ij| / sum w |r_ij| above `surface_moment`. Inside a disordered flow n* often dips
+    below beta n0 (12 % of the particles at each step near the Lobovsky case's sensors); the
+    number-density test alone holds each of them at p = 0. Their neighbourhood is still nearly
+    symmetric, and this test keeps them in the PPE. On the ideal lattice (re = 2.1 l0) a flat
+    surface's moment is 0.44 in 2D and 0.31 in 3D, that of a particle next to a vacancy 0.17 and
+    0.06 at most (tests/unit/test_solver_steps.py). Use it with re_gradient = 2.1: with the
+    default 1.5 the pressure alternates from step to step (docs/validation.md)."""
+
+    keys = {"surface_moment": Key("float", 0.2, in_range(0, 1), "",
+                                  '(with surface_detector = "first_moment", which takes '
+                                  "surface_beta too) first moment above it -> free surface")}
+
+    def __init__(self, sim):
+        self.beta = sim.case.data["method"]["surface_beta"]
+        self.threshold = sim.case.data["method"]["surface_moment"]
+
+    def detect(self, sim, n_star, counts):
+        moment = np.zeros(sim.centres.size)
+        first_moment(sim.local["position"], sim.centres, *sim.neighbours.short_rows(), sim.re_nd,
+                     moment, sim.space)
+        return (n_star < self.beta * sim.n0) & (moment > self.threshold)
