@@ -107,8 +107,13 @@ class Registry:
         out = {self.selector: Key("str", self.default, ModelName(self), "", self.doc)}
         out.update(self.keys)
         for name in self.names():
-            for k, key in self._models[name].keys.items():
-                doc = key.doc if key.doc.startswith("(") else f'(with {self.selector} = "{name}") {key.doc}'
+            owner = self._models[name]
+            # a model derived from another reads its keys too (first_moment: surface_beta)
+            users = " or ".join(f'"{n}"' for n in self.names()
+                                if issubclass(self._models[n], owner))
+            for k, key in owner.keys.items():
+                doc = (key.doc if key.doc.startswith("(")
+                       else f"(with {self.selector} = {users}) {key.doc}")
                 out[k] = Key(key.type, key.default, key.check, key.unit, doc)
         return out
 

@@ -6,7 +6,8 @@ from numba import njit
 from pmps.core.kernel import separation, weight
 from pmps.core.schema import Key, in_range
 from pmps.core.vector import add, dot, scale, zero
-from pmps.physics.pressure.free_surface import DETECTORS, FreeSurfaceDetector
+from pmps.physics.pressure.free_surface import DETECTORS
+from pmps.physics.pressure.free_surface.number_density import NumberDensityDetector
 
 
 @njit(cache=True)
@@ -28,10 +29,10 @@ def first_moment(pos, centres, start, end, indices, re, out, dim):
 
 
 @DETECTORS.register("first_moment")
-class FirstMomentDetector(FreeSurfaceDetector):
-    """n* < beta n0 (the case's surface_beta) and a lopsided neighbourhood: the first moment
-    |sum w r_ij| / sum w |r_ij| above `surface_moment`. Inside a disordered flow n* often dips
-    below beta n0 (12 % of the particles at each step near the Lobovsky case's sensors); the
+class FirstMomentDetector(NumberDensityDetector):
+    """The number-density test (n* < surface_beta n0) and a lopsided neighbourhood: the first
+    moment |sum w r_ij| / sum w |r_ij| above `surface_moment`. Inside a disordered flow n* often
+    dips below beta n0 (12 % of the particles at each step near the Lobovsky case's sensors); the
     number-density test alone holds each of them at p = 0. Their neighbourhood is still nearly
     symmetric, and this test keeps them in the PPE. On the ideal lattice (re = 2.1 l0) a flat
     surface's moment is 0.44 in 2D and 0.31 in 3D, that of a particle next to a vacancy 0.17 and
@@ -39,15 +40,14 @@ class FirstMomentDetector(FreeSurfaceDetector):
     default 1.5 the pressure alternates from step to step (docs/validation.md)."""
 
     keys = {"surface_moment": Key("float", 0.2, in_range(0, 1), "",
-                                  '(with surface_detector = "first_moment", which takes '
-                                  "surface_beta too) first moment above it -> free surface")}
+                                  "first moment above it (and n* < beta n0) -> free surface")}
 
     def __init__(self, sim):
-        self.beta = sim.case.data["method"]["surface_beta"]
+        super().__init__(sim)
         self.threshold = sim.case.data["method"]["surface_moment"]
 
     def detect(self, sim, n_star, counts):
         moment = np.zeros(sim.centres.size)
         first_moment(sim.local["position"], sim.centres, *sim.neighbours.short_rows(), sim.re_nd,
                      moment, sim.space)
-        return (n_star < self.beta * sim.n0) & (moment > self.threshold)
+        return super().detect(sim, n_star, counts) & (moment > self.threshold)
