@@ -265,7 +265,7 @@ def drop_laplace_error(results_dir, name, time, position, pressure, fluid, l0, s
     from pmps.post.analysis import block_standard_error, drop_inside_pressure
     time = np.asarray(time)
     R, inside, mean = drop_inside_pressure(time, position, pressure, fluid, l0, t_from=t_from)
-    error = block_standard_error(inside[time >= t_from])
+    standard_error = block_standard_error(inside[time >= t_from])
     factor = position.shape[-1] - 1
     expected = factor * sigma / R
     law = "sigma/R" if factor == 1 else f"{factor} sigma/R"
@@ -274,7 +274,7 @@ def drop_laplace_error(results_dir, name, time, position, pressure, fluid, l0, s
     lines.append(f"\ntime-averaged (t >= {t_from * 1e3:.0f} ms) pressure more than 4 l0 inside: "
                  f"{mean:.2f} Pa vs {law} = {expected:.2f} Pa (R = {R * 1e3:.3f} mm): "
                  f"{mean / expected - 1:+.1%} (standard error of the mean, from 4 blocks: "
-                 f"{error / expected:.1%})")
+                 f"{standard_error / expected:.1%})")
     write_report(results_dir, name, "\n".join(lines))
     return mean / expected - 1
 

@@ -168,15 +168,6 @@ def test_tank_motion_body_force_in_3d():
     assert np.allclose(acc[fluid], [A * w * w, 0.0, -g], rtol=0, atol=1e-12)
 
 
-def _moment_rows(pos, re):
-    """Brute-force neighbour rows (every other particle within re) of every particle."""
-    d = np.linalg.norm(pos[:, None] - pos[None], axis=2)
-    near = (d < re) & (d > 0)
-    counts = near.sum(axis=1)
-    end = np.cumsum(counts)
-    return end - counts, end, np.flatnonzero(near.ravel()) % len(pos)
-
-
 @pytest.mark.parametrize("dim, n, flat, vacancy", [(2, 11, 0.4365, 0.171), (3, 9, 0.3079, 0.064)])
 def test_first_moment_of_lattice_neighbourhoods(dim, n, flat, vacancy):
     """The first_moment detector's measure |sum w r_ij| / sum w |r_ij| (re = 2.1 l0) against the
@@ -189,9 +180,10 @@ def test_first_moment_of_lattice_neighbourhoods(dim, n, flat, vacancy):
     grid = np.stack(np.meshgrid(*[np.arange(n)] * dim, indexing="ij"), -1).reshape(-1, dim) * 1.0
 
     def moment(pos):
-        start, end, idx = _moment_rows(pos, 2.1)
+        c = np.arange(len(pos), dtype=np.int64)
+        ip, ix, _ = neighbour_list(pos, np.ones(len(pos), np.bool_), c, 2.1, 2.1)
         out = np.zeros(len(pos))
-        first_moment(pos, np.arange(len(pos), dtype=np.int64), start, end, idx, 2.1, out, space(dim))
+        first_moment(pos, c, ip[:-1], ip[1:], ix, 2.1, out, space(dim))
         return out
 
     jittered = grid + rng.uniform(-0.1, 0.1, grid.shape)
