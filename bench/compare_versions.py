@@ -41,7 +41,7 @@ from pathlib import Path
 # steps timed per run: twice `pmps bench`'s, for a steadier median
 STEP_FACTOR = 2
 # steps counted under callgrind: counts need no repeats, only the same steps in both versions
-COUNTED_STEPS = {"1k": 50, "20k": 10, "40k": 6, "80k": 4}
+COUNTED_STEPS = {"1k": 50, "20k": 10, "40k": 6, "80k": 4, "100k-3d": 2, "400k-3d": 1, "1M-3d": 1}
 # the MPI library's own code (its polling while a rank waits is not the rank's work)
 MPI_OBJECT = re.compile(r"lib(mpi|open-pal|open-rte|pmix|event|hwloc|uc[pst])[.-]|/openmpi/|mca_")
 MPI_CALL = re.compile(r"^P?MPI_(I?(Send|Recv|Sendrecv)|(I?(Allreduce|Allgatherv?|Alltoallv?|Bcast|"
@@ -56,8 +56,11 @@ def driver(size, from_time, n=None):
     from pmps.io.geometry import build_local_particles
     from pmps.parallel.petsc import init
     from pmps.tools import bench
-    case_file = Path(bench.__file__).resolve().parents[2] / "cases" / "dam_break.toml"
-    case = load_case(case_file, [f"particles.spacing={0.25 / bench.SIZES[size]!r}"])
+    three_d = size in bench.SIZES_3D      # the 3D rows (`pmps bench --3d`), in a tree that has them
+    case_file = (Path(bench.__file__).resolve().parents[2] / "cases"
+                 / ("dam_break_3d.toml" if three_d else "dam_break.toml"))
+    columns = bench.SIZES_3D[size] if three_d else bench.SIZES[size]
+    case = load_case(case_file, [f"particles.spacing={0.25 / columns!r}"])
     init(case.data["solver"]["options"].split())
     from pmps.solver import Simulation
     comm = MPI.COMM_WORLD

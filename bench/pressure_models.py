@@ -11,7 +11,6 @@ prints one markdown row per case and appends it to bench/pressure_models.md. Eac
 """
 import argparse
 import importlib.util
-import math
 import subprocess
 import sys
 import time

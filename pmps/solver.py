@@ -20,7 +20,7 @@ from pmps.core.neighbours import NeighbourList
 from pmps.core.memory import release_freed_memory
 from pmps.core.particles import DUMMY, FLUID
 from pmps.core.timing import Phases
-from pmps.parallel.decomposition import SlabDecomposition
+from pmps.parallel.decomposition import SlabDecomposition, particle_weight
 from pmps.errors import SolverError
 from pmps.parallel.petsc import log_event
 from pmps.physics.body_force import BodyForce
@@ -113,6 +113,8 @@ class Simulation:
         # room for the neighbours of a lattice particle, with margin for compression
         capacity = int(1.5 * ball_volume(self.dim, list_radius / l0)) + 16
         self.neighbours = NeighbourList(list_radius, short_radius, capacity, self.lower)
+        # a lattice particle's row: the unit of the slabs' cost weights
+        self.full_row = ball_volume(self.dim, list_radius / l0)
         self.decomp = SlabDecomposition(comm, self.lower, self.upper, list_radius)
         # the PPE's preconditioner is built on the couplings within this radius (0: on A itself)
         self.pc_radius = d["solver"]["preconditioner_radius"] * l0
@@ -155,6 +157,9 @@ class Simulation:
         self.pressure_solver = None  # created on the first step, after PETSc is initialised
         self.phases = Phases(PHASES, log_event)
         self._prepare()
+        if self.decomp.size > 1:
+            # the weights come from a list: balance by them once from the start
+            self._prepare(rebalance=True)
         self._number_density_now()
 
     @property
@@ -186,15 +191,28 @@ class Simulation:
         o = self.owned
         return self.decomp.sum(int(np.count_nonzero((o["kind"] == kind) & o["active"])))
 
-    def _prepare(self, migrate=True):
+    def weights(self):
+        """The owned particles' cost weights for the slabs (`particle_weight`): from the entries
+        of their rows in the current list (0 for a dummy, a dry wall or an inactive particle),
+        by kind alone before the first list. Between steps the list is the one the last step
+        used."""
+        o, nb = self.owned, self.neighbours
+        if getattr(nb, "start", None) is None or len(nb.start) != len(self.centres):
+            return particle_weight(o["kind"])
+        entries = np.zeros(len(o["kind"]))
+        entries[self.centres] = nb.end - nb.start
+        return particle_weight(o["kind"], entries, self.full_row)
+
+    def _prepare(self, migrate=True, rebalance=False):
         """Balance, migrate, put in cell order, find ghosts, build local arrays and the
         neighbour list. migrate=False (mid-step, when the skin is used up): the owned particles
-        keep their order, since arrays of this step refer to it; only ghosts and list anew."""
+        keep their order, since arrays of this step refer to it; only ghosts and list anew.
+        rebalance: move the cuts to the weighted quantiles whatever the imbalance."""
         with self.phases("neighbours"):
             dec = self.decomp
             if migrate:
                 if dec.size > 1:
-                    dec.balance(self.owned["position"], self.owned["kind"])
+                    dec.balance(self.owned["position"], self.weights(), force=rebalance)
                     self.owned = dec.migrate(self.owned)
                 # cell order: neighbours are near in memory and the list rows ascending
                 order = self.neighbours.order(self.owned["position"], self.owned["active"])

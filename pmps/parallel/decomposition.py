@@ -2,7 +2,7 @@
 
 Slabs cut the longer side of the domain; their boundaries are quantiles of the particle weight
 along that axis, recomputed from a global histogram (no rank ever gathers the particles) when the
-imbalance passes `imbalance` (10 %). Ghosts are the particles of other ranks within `ghost_width`
+imbalance passes `imbalance` (5 %). Ghosts are the particles of other ranks within `ghost_width`
 of a slab; migration sends every particle to the owner of its new position. All exchanges are
 mpi4py Alltoallv calls on numpy buffers, so they work for any number of ranks, also when a
 slab is narrower than the ghost layer or empty.
@@ -14,11 +14,27 @@ import numpy as np
 # (list, n*, viscosity, two collision passes, PPE, gradient), a wall of two or three (list, n*,
 # the PPE where wet); dummies are only neighbours (no list row, no PPE row).
 KIND_WEIGHT = np.array([1.0, 0.3, 0.05])
+# What every particle costs, centre or not (cell sort, ghosts, migration): a dummy's weight.
+BASE_WEIGHT = KIND_WEIGHT[2]
 HISTOGRAM_BINS = 4096
 
 
+def particle_weight(kind, row_entries=None, full_row=1.0):
+    """The cost weight of each particle. Without a neighbour list, KIND_WEIGHT by kind; with
+    one, BASE_WEIGHT plus the kind's weight times the particle's row entries over a full row's
+    (`full_row`): every neighbour pass costs in proportion to the entries it reads, so a dry wall
+    (an empty row; most walls of the empty part of a dam-break tank) or an inactive particle
+    weighs as a dummy, and a fluid particle at the surface less than one in the bulk. Weighed by
+    kind alone, a 3D dam break (400k, 2 ranks) left one rank 1.2 times the other's list entries.
+    """
+    weights = KIND_WEIGHT[kind]
+    if row_entries is not None:
+        weights = BASE_WEIGHT + weights * (row_entries / full_row)
+    return weights
+
+
 class SlabDecomposition:
-    def __init__(self, comm, lower, upper, ghost_width, imbalance=0.10):
+    def __init__(self, comm, lower, upper, ghost_width, imbalance=0.05):
         self.comm = comm
         self.size = comm.size
         self.rank = comm.rank
@@ -36,19 +52,19 @@ class SlabDecomposition:
     def owner(self, pos):
         return np.searchsorted(self.cuts[1:-1], pos[:, self.axis], side="right").astype(np.int64)
 
-    def balance(self, pos, kind):
-        """Move the cuts to weighted quantiles when the imbalance passes the threshold.
+    def balance(self, pos, weights, force=False):
+        """Move the cuts to the quantiles of the particles' cost weights (`particle_weight`)
+        along the axis when the imbalance passes the threshold, or whenever `force`.
 
         Returns True when the cuts changed (the caller then migrates).
         """
         if self.size == 1:
             return False
-        weights = KIND_WEIGHT[kind]
         load = np.array([weights.sum()])
         loads = np.empty(self.size)
         self.comm.Allgather(load, loads)
         mean = loads.mean()
-        if mean == 0.0 or loads.max() <= (1.0 + self.imbalance) * mean:
+        if mean == 0.0 or (not force and loads.max() <= (1.0 + self.imbalance) * mean):
             return False
         x = np.clip(pos[:, self.axis], self.lo, self.hi)
         hist, edges = np.histogram(x, bins=HISTOGRAM_BINS, range=(self.lo, self.hi), weights=weights)

@@ -12,7 +12,6 @@ arrows' scale their 99th percentile speed. The movie is written under a temporar
 when complete: an interrupted or failed command leaves no partial movie. A progress bar with the
 time left goes to stderr.
 """
-import argparse
 import os
 import pathlib
 import sys

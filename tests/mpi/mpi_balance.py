@@ -12,7 +12,6 @@ init([])
 from mpi4py import MPI  # noqa: E402
 
 from pmps import FLUID  # noqa: E402
-from pmps.parallel.decomposition import KIND_WEIGHT  # noqa: E402
 from pmps.solver import Simulation  # noqa: E402
 
 comm = MPI.COMM_WORLD
@@ -25,7 +24,7 @@ worst = 0.0
 for _ in range(steps):
     sim.advance(1.0)
     o = sim.owned
-    load = KIND_WEIGHT[o["kind"]].sum()
+    load = sim.weights().sum()
     loads = comm.allgather(load)
     worst = max(worst, max(loads) / np.mean(loads) - 1)
     ids = np.concatenate(comm.allgather(o["gid"]))
@@ -34,6 +33,9 @@ for _ in range(steps):
     # every owned particle lies in this rank's slab
     own = sim.decomp.owner(o["position"])
     assert (own == comm.rank).all(), "a particle sits on the wrong rank"
+# the work: the entries of the last list (every neighbour pass is over them) on each rank
+entries = comm.allgather(int(sim.neighbours.end[-1]) if len(sim.centres) else 0)
 if comm.rank == 0:
-    # imbalance is corrected the step after it passes 10 %; a step's motion adds a little
-    emit({"worst_imbalance": worst, "rebalances": sim.decomp.rebalances})
+    # imbalance is corrected the step after it passes 5 %; a step's motion adds a little
+    emit({"worst_imbalance": worst, "rebalances": sim.decomp.rebalances,
+          "entries_imbalance": max(entries) / np.mean(entries) - 1})

@@ -118,9 +118,10 @@ def test_ghosts_complete_the_neighbourhoods():
 @pytest.mark.mpi
 @pytest.mark.parametrize("ranks", [2, pytest.param(3, marks=pytest.mark.slow)])
 def test_slabs_stay_balanced_and_particles_conserved(ranks):
-    """The dam break starts with all water in the left quarter: the slabs must be moved to
-    weighted quantiles (imbalance below ~10 % plus one step's motion), every particle owned by
-    exactly one rank, in its own slab."""
+    """The dam break starts with all water in the left quarter: the slabs must be moved to the
+    quantiles of the cost weights (imbalance below 5 % plus one step's motion), every particle
+    owned by exactly one rank, in its own slab; and the work, the list entries of each rank, is
+    shared out with them."""
     import subprocess
     from conftest import PYTHON, ROOT, pmps_env
     cmd = ["mpiexec", "--quiet", "-n", str(ranks), PYTHON, str(ROOT / "tests" / "mpi" / "mpi_balance.py"),
@@ -129,7 +130,11 @@ def test_slabs_stay_balanced_and_particles_conserved(ranks):
     assert r.returncode == 0, r.stdout + r.stderr
     res = result(r.stdout)
     assert res["rebalances"] >= 1
-    assert res["worst_imbalance"] < 0.15
+    # measured over 40 steps: 0.027 on 2 ranks, 0.060 on 3
+    assert res["worst_imbalance"] < 0.08
+    # measured: 0.038 on 2 ranks, 0.059 on 3; weighed by kind alone (dry walls as wet ones, a
+    # surface particle as one in the bulk) 0.080 and 0.114
+    assert res["entries_imbalance"] < 0.07
 
 
 NONSYMMETRIC = ("hypre_boomeramg_relax_type_up", "l1-Gauss-Seidel")

@@ -31,10 +31,28 @@ MODELS = {
     # from t = 0: it starts behind the cut between the 2 slabs and is ahead of it at the
     # restart (t = 0.14 s, still moving; it stops at 0.15 s); water splashes out of the domain
     "piston_mid_stroke": ("piston", ["output.interval=0.02", "piston.0.start=0.0",
-                                     "piston.0.velocity=[3.0,0.0]", "piston.0.origin=[0.15,0.0]",
+                                     "piston.0.velocity=[3.0,0.0]", "piston.0.origin=[0.25,0.0]",
                                      "piston.0.size=[0.04,0.05]", "piston.0.travel=0.45"],
                           0.14, 0.16, BOUNDS),
 }
+
+
+def _weights_at(frames, k):
+    """The particles' cost weights by id (Simulation.weights) at frame k of `frames`, as one
+    rank weighs them: from a list built at the frame's positions."""
+    from mpi4py import MPI
+    from pmps.io.geometry import build_particles
+    from pmps.io.restart import restart_case
+    from pmps.solver import Simulation
+    case = restart_case(frames.path)
+    sim = Simulation(case, build_particles(case), MPI.COMM_SELF)
+    o = sim.owned
+    o["position"][:] = frames.position[k][o["gid"]]
+    o["active"][:] = frames.active[k][o["gid"]]
+    sim._prepare()
+    w = np.empty(sim.n_total)
+    w[sim.owned["gid"]] = sim.weights()
+    return w
 
 
 def _runs(*runs):
@@ -95,17 +113,16 @@ def test_every_model_restarts_on_two_ranks(model_runs):
         assert np.allclose(a.position[-1][sel, 0] - a.position[0][sel, 0], 0.45, atol=1e-12)
         assert np.array_equal(a.position[-1][sel], b.position[-1][sel])
         assert (~a.active[-1]).any()                   # and water left the domain
-        # it crossed the cut: the slabs balance the cost-weighted particles (fluid 1, wall 0.3,
-        # dummy 0.05) to within 10 %, so the cut lies between the 45 % and 55 % quantiles of x;
-        # the piston is wholly behind the first at t = 0, wholly ahead of the second at the
-        # restart
-        w = np.select([a.kind == 0, a.kind == 1], [1.0, 0.3], 0.05)
-
-        def quantile(x, f):
+        # it crossed the cut: the slabs balance the particles' cost weights (Simulation.weights,
+        # from their list rows) to within 5 %, so the cut lies between the 45 % and 55 %
+        # quantiles of x (a margin for the step's motion: the weights are the last list's); the
+        # piston is wholly behind the first at t = 0, wholly ahead of the second at the restart
+        def quantile(t, f):
+            x, w = a.position[t][:, 0], _weights_at(a, t)
             o = np.argsort(x)
             return x[o][np.searchsorted(np.cumsum(w[o]), f * w.sum())]
-        assert a.position[0][sel, 0].max() < quantile(a.position[0][:, 0], 0.45)
-        assert a.position[k][sel, 0].min() > quantile(a.position[k][:, 0], 0.55)
+        assert a.position[0][sel, 0].max() < quantile(0, 0.45)
+        assert a.position[k][sel, 0].min() > quantile(k, 0.55)
     else:
         assert np.array_equal(a.position[-1][solid], b.position[-1][solid])
 

@@ -180,7 +180,7 @@ def test_number_density_count_and_divergence_against_direct_sums():
     pos = rng.uniform(0, 0.2, (400, 2))
     pos[1] = pos[0]
     vel = rng.normal(size=(400, 2))
-    re, l0 = 0.021, 0.01
+    re = 0.021
     c = np.arange(400, dtype=np.int64)
     ip, ix, se = neighbour_list(pos, np.ones(400, np.bool_), c, re + 0.005, re + 0.005)
     n = np.zeros(400)
