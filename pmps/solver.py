@@ -110,11 +110,11 @@ class Simulation:
         # number density, gradient and collisions read only the inner part of each row
         self.short_re = max(self.re_nd, self.re_grad, self.collision_distance)
         short_radius = self.short_re + self.skin
-        # room for the neighbours of a lattice particle, with margin for compression
-        capacity = int(1.5 * ball_volume(self.dim, list_radius / l0)) + 16
-        self.neighbours = NeighbourList(list_radius, short_radius, capacity, self.lower)
-        # a lattice particle's row: the unit of the slabs' cost weights
+        # a lattice particle's row: the unit of the slabs' cost weights; the list has room for
+        # it with margin for compression
         self.full_row = ball_volume(self.dim, list_radius / l0)
+        capacity = int(1.5 * self.full_row) + 16
+        self.neighbours = NeighbourList(list_radius, short_radius, capacity, self.lower)
         self.decomp = SlabDecomposition(comm, self.lower, self.upper, list_radius)
         # the PPE's preconditioner is built on the couplings within this radius (0: on A itself)
         self.pc_radius = d["solver"]["preconditioner_radius"] * l0
@@ -197,7 +197,7 @@ class Simulation:
         by kind alone before the first list. Between steps the list is the one the last step
         used."""
         o, nb = self.owned, self.neighbours
-        if getattr(nb, "start", None) is None or len(nb.start) != len(self.centres):
+        if getattr(nb, "start", None) is None:       # the list is built with self.centres
             return particle_weight(o["kind"])
         entries = np.zeros(len(o["kind"]))
         entries[self.centres] = nb.end - nb.start
