@@ -255,7 +255,10 @@ class Simulation:
     def advance(self, t_target):
         """Take one step towards t_target (never past it; the last steps are evened out)."""
         if self.pressure_solver is None:
+            from pmps.parallel.petsc import set_defaults
             from pmps.physics.pressure.solve import PressureSolver
+            # `pmps run` has put them there already (its command line over them)
+            set_defaults(self.case.data["solver"]["options"].split())
             self.pressure_solver = PressureSolver(self.comm)
         phase = self.phases
         with phase("rest"):

@@ -17,7 +17,7 @@ keys (pmps.core.schema.ModelTable); cases/README.md and the error messages read 
 import importlib
 import pkgutil
 
-from pmps.core.schema import Key
+from pmps.core.schema import Key, PerDimension
 
 
 class ModelName:
@@ -44,7 +44,8 @@ class Registry:
     """The models of one family, by name.
 
     family: what the models compute, for messages ("surface tension"). selector: the [method] key
-    that names the model in a case file; default: the model used when it is absent. keys: keys
+    that names the model in a case file; default: the model used when it is absent (a name, or a
+    schema.PerDimension of names where the dimensions differ). keys: keys
     every model of the family reads (e.g. an interaction radius). package: the package whose
     modules define the models (imported on first use). base: the class every model derives from.
     """
@@ -89,9 +90,17 @@ class Registry:
                     importlib.import_module(f"{self.package}.{info.name}")
 
     def names(self):
-        """The registered names, the default first."""
+        """The registered names, the defaults first (in the order of the dimensions)."""
         self._discover()
-        return tuple(sorted(self._models, key=lambda n: (n != self.default, n)))
+        first = self.defaults()
+        return tuple(sorted(self._models, key=lambda n: (first.index(n) if n in first
+                                                         else len(first), n)))
+
+    def defaults(self):
+        """The default model's names, one per dimension where they differ, without repeats."""
+        values = ([v for _, v in self.default.values] if isinstance(self.default, PerDimension)
+                  else [self.default])
+        return list(dict.fromkeys(values))
 
     def get(self, name):
         self._discover()

@@ -111,8 +111,10 @@ SCHEMA = {
     }),
     "method": ModelTable({
         "re_number_density": Key("float", 2.1, positive, "l0", "interaction radius of the number density"),
-        "re_gradient": Key("float", 1.5, positive, "l0",
-                           "interaction radius of the gradient and divergence (<= 1.54: a square lattice is shear-stable)"),
+        "re_gradient": Key("float", PerDimension(((2, 1.5), (3, 2.1))), positive, "l0",
+                           "interaction radius of the gradient and divergence; 1.5 in 2D (<= 1.54: a "
+                           "square lattice is shear-stable), 2.1 in 3D, with the first_moment detector "
+                           "(docs/validation.md, radii in 3D)"),
         "re_laplacian": Key("float", PerDimension(((2, 3.1), (3, 2.1))), positive, "l0",
                             "interaction radius of the Laplacian (K&O 1996: 4.0); 3.1 in 2D, 2.1 in 3D "
                             "(docs/validation.md, radii in 3D)"),

@@ -40,12 +40,29 @@ def init(petsc_args=()):
         return
     from petsc4py import PETSc as _P
     opts = _P.Options()
+    for name, value in _pairs(petsc_args):
+        opts[name] = value
+
+
+def _pairs(petsc_args):
+    """(name without the dash, value; "" for a flag) of each option in a PETSc argument list."""
     args = list(petsc_args)
     for i, a in enumerate(args):
         if a.startswith("-") and not _is_number(a):
             value = args[i + 1] if i + 1 < len(args) and (
                 not args[i + 1].startswith("-") or _is_number(args[i + 1])) else ""
-            opts[a.lstrip("-")] = value
+            yield a.lstrip("-"), value
+
+
+def set_defaults(petsc_args):
+    """Put the options of petsc_args (e.g. a case's `solver.options`) into PETSc's options
+    database where it holds no value for them yet: the command line (or an earlier call) wins.
+    A run started from Python, not from `pmps run`, thus solves with its case's options too."""
+    from petsc4py import PETSc as _P
+    opts = _P.Options()
+    for name, value in _pairs(petsc_args):
+        if not opts.hasName(name):
+            opts[name] = value
 
 
 def _is_number(text):

@@ -7,9 +7,12 @@ physics on purpose regenerates them in the same commit and says why in CHANGELOG
     mpiexec -n 1 python3 tests/mpi/same_answers.py tests/reference/frames
     mpiexec -n 2 python3 tests/mpi/same_answers.py tests/reference/frames
 
-On one rank count, the same code gives the same bits; 1 and 2 ranks differ by the CG tolerance
-(3e-9 m in positions, 3e-7 m/s in velocities, 1e-5 of the peak pressure in the dam break), far
-outside the bounds below, which leave room for a change of summation order only.
+The runs take each case's `solver.options` (CG to rtol 1e-8), as `pmps run` does. On one rank
+count, the same code gives the same bits; 1 and 2 ranks differ by the CG tolerance (in the dam
+break 1.9e-12 of the extent in positions, 3.2e-10 m/s in velocities, 3.5e-9 of the peak
+pressure; at most 3.2e-9, 2.1e-8 m/s and 2.7e-7, in the ethanol drop), which the bounds below
+mostly cover: they leave room for a change of summation order, and the test compares each rank
+count with its own stored state.
 """
 import subprocess
 

@@ -19,13 +19,13 @@ def _read(path):
 def test_3d_cases_give_the_same_answer_on_one_and_two_ranks(name):
     """The stored 50-step states on 1 and 2 ranks (which tests/mpi/test_same_answers.py
     reproduces) agree to the CG tolerance (rtol 1e-8), as in 2D: the sums differ in order only
-    (measured 4e-9 and 7e-9 of the extent in positions, 2.8e-7 and 1.7e-7 m/s in velocities; the
-    2D still tank 3e-9 and 2.9e-7; bounds about 3 times that)."""
+    (measured 2.5e-11 and 3.6e-11 of the extent in positions, 1.0e-9 and 4.5e-10 m/s in
+    velocities; the 2D still tank 1.7e-12 and 1.9e-10; bounds about 3 times the larger)."""
     one, two = (np.load(REF / f"{name}.np{r}.npz") for r in (1, 2))
     assert one["position"].shape[1] == 3
     extent = np.ptp(one["position"], axis=0).max()
-    assert np.abs(one["position"] - two["position"]).max() < 2e-8 * extent
-    assert np.abs(one["velocity"] - two["velocity"]).max() < 1e-6
+    assert np.abs(one["position"] - two["position"]).max() < 1e-10 * extent
+    assert np.abs(one["velocity"] - two["velocity"]).max() < 3e-9
     if name == "dam_break_3d":
         assert np.abs(one["velocity"]).max() > 0.1      # the column is falling
 
@@ -33,8 +33,8 @@ def test_3d_cases_give_the_same_answer_on_one_and_two_ranks(name):
 @pytest.mark.slow
 def test_3d_dam_break_on_three_ranks_is_the_one_rank_answer(tmp_path):
     """The 3D dam break's 50 steps on 3 ranks (three slabs, two cuts) against the stored 1-rank
-    state, to the bounds that 1 and 2 ranks keep (measured: 3.8e-9 of the extent in positions,
-    2.8e-7 m/s in velocities; 1 against 2 ranks 4.0e-9 and 2.8e-7)."""
+    state, to the bounds that 1 and 2 ranks keep (measured: 2.6e-11 of the extent in positions,
+    9.7e-10 m/s in velocities; 1 against 2 ranks 2.5e-11 and 1.0e-9)."""
     import subprocess
     from conftest import PYTHON, pmps_env
     subprocess.run(["mpiexec", "--quiet", "-n", "3", PYTHON,
@@ -43,8 +43,8 @@ def test_3d_dam_break_on_three_ranks_is_the_one_rank_answer(tmp_path):
     one, three = np.load(REF / "dam_break_3d.np1.npz"), np.load(tmp_path / "dam_break_3d.np3.npz")
     assert three["step"] == one["step"] == 50
     extent = np.ptp(one["position"], axis=0).max()
-    assert np.abs(one["position"] - three["position"]).max() < 2e-8 * extent
-    assert np.abs(one["velocity"] - three["velocity"]).max() < 1e-6
+    assert np.abs(one["position"] - three["position"]).max() < 1e-10 * extent
+    assert np.abs(one["velocity"] - three["velocity"]).max() < 3e-9
     assert np.abs(one["velocity"]).max() > 0.1
 
 

@@ -301,6 +301,25 @@ def test_laplacian_radius_follows_the_dimension_unless_given():
     assert case_from_text(case.text, "again.toml")["method"]["re_laplacian"] == 2.1
 
 
+def test_surface_test_and_gradient_radius_follow_the_dimension_unless_given(tmp_path):
+    """In 3D the first_moment detector with the gradient at 2.1 l0, in 2D the number-density
+    test at 1.5 l0 (docs/validation.md, "The free-surface test and the gradient's radius in
+    3D"); a given value wins; the detector's messages list the defaults first."""
+    from pmps.io.case import load_case
+    from pmps.physics import DETECTORS
+    m = case_of(box_tank())["method"]
+    assert (m["surface_detector"], m["re_gradient"]) == ("first_moment", 2.1)
+    m = case_of(box_tank(), overrides=["method.surface_detector=number_density",
+                                       "method.re_gradient=1.5"])["method"]
+    assert (m["surface_detector"], m["re_gradient"]) == ("number_density", 1.5)
+    two_d = tmp_path / "two_d.toml"
+    two_d.write_text('[particles]\nspacing = 0.01\n[fluids.water]\ndensity = 1000.0\n'
+                     '[[fluid_block]]\nfluid = "water"\norigin = [0, 0]\nsize = [0.1, 0.1]\n')
+    m = load_case(str(two_d))["method"]
+    assert (m["surface_detector"], m["re_gradient"]) == ("number_density", 1.5)
+    assert DETECTORS.names()[:2] == ("number_density", "first_moment")
+
+
 @pytest.mark.parametrize("old, new, key, expect", [
     ("origin = [0.0, 0.0, 0.0]", "origin = [0.0, 0.0]", "fluid_block.0.origin",
      "must be an array of 3 numbers, e.g. [0.0, 0.0, 0.0] (the case is 3D; set domain.dimension = 2 for 2D)"),

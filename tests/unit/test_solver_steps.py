@@ -234,3 +234,27 @@ def test_first_moment_detector_needs_both_conditions(still_tank):
     assert low[hole].all() and low[top].all()       # the number-density test flags both
     assert np.array_equal(surface, top)
     assert not detector.detect(sim, np.where(top, sim0.n0, nd[c]), counts).any()
+
+
+def test_a_run_from_python_solves_with_its_cases_solver_options():
+    """Started from Python (not `pmps run`, whose command line goes first), a run takes its
+    case's `solver.options`: the PPE's tolerance is the case's, not PETSc's default 1e-5."""
+    from mpi4py import MPI
+    from pmps.io.case import load_case
+    from pmps.io.geometry import build_particles
+    from pmps.parallel.petsc import PETSc, init
+    from pmps.solver import Simulation
+    init([])
+    opts = PETSc.Options()
+    held = opts.getString("ksp_rtol") if opts.hasName("ksp_rtol") else None
+    opts.delValue("ksp_rtol")
+    try:
+        case = load_case(ROOT / "cases" / "hydrostatic.toml",
+                         ["solver.options=-ksp_type cg -ksp_rtol 3e-9"])
+        sim = Simulation(case, build_particles(case), MPI.COMM_SELF)
+        sim.advance(1.0)
+        assert sim.pressure_solver.ksp.getTolerances()[0] == pytest.approx(3e-9)
+    finally:
+        opts.delValue("ksp_rtol")
+        if held is not None:
+            opts["ksp_rtol"] = held

@@ -102,7 +102,7 @@ README_ROWS = [
      "{layered_slope_kerosene,layered_slope_water:largest}", "ρ g of each fluid"),
     ("sessile drops, potential model", "within 15° of 60°, 90°, 120°", "Young"),
     ("still tank in 3D, 2250 particles", "bottom pressure {still_tank_3d_mean} of ρ g h over "
-     "0.5–1 s, still drifting (see docs)", "hydrostatics"),
+     "0.5–1 s, time spread {still_tank_3d_noise:abs}", "hydrostatics"),
     ("dam break in 3D, 1200 particles", "surge front within {dam_break_3d_front:abs} (shifted T), "
      "residual column within {dam_break_3d_column:abs}", "Martin & Moyce 1952"),
     ("dam break in 3D, a/l0 = 20, 9600 particles (`./run.sh validate`)",
