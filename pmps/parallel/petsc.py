@@ -29,6 +29,9 @@ def _import_petsc4py():
 _import_petsc4py()
 import petsc4py  # noqa: E402
 
+# the options set_defaults put into the database (a case's, not the command line's): the next
+# case run in the same process replaces them with its own
+_FROM_CASE = {}
 
 
 def init(petsc_args=()):
@@ -42,6 +45,7 @@ def init(petsc_args=()):
     opts = _P.Options()
     for name, value in _pairs(petsc_args):
         opts[name] = value
+        _FROM_CASE.pop(name, None)   # now the caller's, not a case's default
 
 
 def _pairs(petsc_args):
@@ -55,14 +59,19 @@ def _pairs(petsc_args):
 
 
 def set_defaults(petsc_args):
-    """Put the options of petsc_args (e.g. a case's `solver.options`) into PETSc's options
-    database where it holds no value for them yet: the command line (or an earlier call) wins.
-    A run started from Python, not from `pmps run`, thus solves with its case's options too."""
+    """Put the options of petsc_args (a case's `solver.options`) into PETSc's options database
+    where it holds no value for them yet, or only the value an earlier case put there: the
+    command line (`init`) wins, and each case run from Python, not from `pmps run`, solves with
+    its own options (an earlier case's that it does not name are taken out)."""
     from petsc4py import PETSc as _P
     opts = _P.Options()
+    for name in _FROM_CASE:
+        opts.delValue(name)
+    _FROM_CASE.clear()
     for name, value in _pairs(petsc_args):
         if not opts.hasName(name):
             opts[name] = value
+            _FROM_CASE[name] = value
 
 
 def _is_number(text):

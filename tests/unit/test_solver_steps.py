@@ -238,23 +238,33 @@ def test_first_moment_detector_needs_both_conditions(still_tank):
 
 def test_a_run_from_python_solves_with_its_cases_solver_options():
     """Started from Python (not `pmps run`, whose command line goes first), a run takes its
-    case's `solver.options`: the PPE's tolerance is the case's, not PETSc's default 1e-5."""
+    case's `solver.options`: the PPE's tolerance is the case's, not PETSc's default 1e-5; the
+    next case in the same process takes its own, and an option given to `init` (the command
+    line) wins over the case's."""
     from mpi4py import MPI
     from pmps.io.case import load_case
     from pmps.io.geometry import build_particles
-    from pmps.parallel.petsc import PETSc, init
+    from pmps.parallel.petsc import PETSc, init, set_defaults
     from pmps.solver import Simulation
     init([])
     opts = PETSc.Options()
     held = opts.getString("ksp_rtol") if opts.hasName("ksp_rtol") else None
     opts.delValue("ksp_rtol")
-    try:
+
+    def tolerance(rtol):
         case = load_case(ROOT / "cases" / "hydrostatic.toml",
-                         ["solver.options=-ksp_type cg -ksp_rtol 3e-9"])
+                         [f"solver.options=-ksp_type cg -ksp_rtol {rtol}"])
         sim = Simulation(case, build_particles(case), MPI.COMM_SELF)
         sim.advance(1.0)
-        assert sim.pressure_solver.ksp.getTolerances()[0] == pytest.approx(3e-9)
+        return sim.pressure_solver.ksp.getTolerances()[0]
+
+    try:
+        assert tolerance(3e-9) == pytest.approx(3e-9)
+        assert tolerance(4e-9) == pytest.approx(4e-9)
+        init(["-ksp_rtol", "5e-9"])
+        assert tolerance(6e-9) == pytest.approx(5e-9)
     finally:
+        set_defaults([])
         opts.delValue("ksp_rtol")
         if held is not None:
             opts["ksp_rtol"] = held

@@ -36,8 +36,9 @@ class FirstMomentDetector(NumberDensityDetector):
     number-density test alone holds each of them at p = 0. Their neighbourhood is still nearly
     symmetric, and this test keeps them in the PPE. On the ideal lattice (re = 2.1 l0) a flat
     surface's moment is 0.44 in 2D and 0.31 in 3D, that of a particle next to a vacancy 0.17 and
-    0.06 at most (tests/unit/test_solver_steps.py). Use it with re_gradient = 2.1: with the
-    default 1.5 the pressure alternates from step to step (docs/validation.md)."""
+    0.06 at most (tests/unit/test_solver_steps.py). Use it with re_gradient = 2.1 (the two are
+    the 3D defaults): with 2D's default 1.5 the pressure alternates from step to step
+    (docs/validation.md)."""
 
     keys = {"surface_moment": Key("float", 0.2, in_range(0, 1), "",
                                   "first moment above it (and n* < beta n0) -> free surface")}
