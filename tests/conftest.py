@@ -214,10 +214,36 @@ class BackgroundRuns:
 BACKGROUND = BackgroundRuns()
 
 
+def _compile_kernels_side_by_side():
+    """With an empty kernel cache (a fresh clone), compile the 2D and the 3D kernels in two
+    processes at once, a few steps of a 2D and a 3D drop (surface tension too), before the tests
+    start: otherwise the first tests compile both one after the other, on every rank (a fresh
+    clone's batch of shipped cases: 54 s, against 26 s for this and 12 s for the batch after
+    it). A failure here shows again in the tests, so it is not reported."""
+    cache = os.environ.get("NUMBA_CACHE_DIR")
+    if not cache or any(Path(cache).rglob("*.nbi")):
+        return
+    import tempfile
+    with tempfile.TemporaryDirectory() as d:
+        procs = [subprocess.Popen([PYTHON, "-m", "pmps", "run", f"cases/{case}.toml", "--max-steps",
+                                   "2", "--quiet", "--out", str(Path(d) / f"{case}.h5")],
+                                  cwd=ROOT, env=pmps_env(), stdout=subprocess.DEVNULL,
+                                  stderr=subprocess.DEVNULL)
+                 for case in ("circular_drop", "spherical_drop")]
+        for proc in procs:
+            try:
+                proc.wait(timeout=600)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+                proc.wait()
+
+
 def pytest_collection_finish(session):
-    """Start the background runs of the fixtures that the selected tests use."""
+    """Start the background runs of the fixtures that the selected tests use (after the
+    kernels are compiled, if the cache is empty)."""
     if session.config.option.collectonly:
         return
+    _compile_kernels_side_by_side()
     for item in session.items:
         for runs in _background_of(item):
             BACKGROUND.add(runs)
