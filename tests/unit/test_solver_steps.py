@@ -244,11 +244,16 @@ def test_a_run_from_python_solves_with_its_cases_solver_options():
     from mpi4py import MPI
     from pmps.io.case import load_case
     from pmps.io.geometry import build_particles
+    from pmps.parallel import petsc
     from pmps.parallel.petsc import PETSc, init, set_defaults
     from pmps.solver import Simulation
     init([])
     opts = PETSc.Options()
-    held = opts.getString("ksp_rtol") if opts.hasName("ksp_rtol") else None
+    # a value given as a command line's is put back after the test; an earlier case's is not
+    # (the next case sets its own)
+    held = (opts.getString("ksp_rtol") if opts.hasName("ksp_rtol")
+            and "ksp_rtol" not in petsc._FROM_CASE else None)
+    set_defaults([])
     opts.delValue("ksp_rtol")
 
     def tolerance(rtol):
