@@ -16,9 +16,20 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PYTHON = os.environ.get("PMPS_PYTHON", sys.executable)
-# The validation runs' rank count: 2; PMPS_VALIDATION_RANKS=1 gives the rank-count variant from
-# which docs/validation.md takes the scatter (its tables then go to results/tests/ranks1/)
-VALIDATION_RANKS = int(os.environ.get("PMPS_VALIDATION_RANKS", "2"))
+# The validations' rank counts: 1 for the CI-sized ones (conftest.BackgroundRuns runs them side
+# by side), 2 for the fine ones (./run.sh validate) and the shared dam break (the migration test
+# reads it too). PMPS_RANK_VARIANT=1 swaps them: the
+# rank-count variant from which docs/validation.md takes the scatter (its tables then go to
+# results/tests/rank_variant/)
+RANK_VARIANT = os.environ.get("PMPS_RANK_VARIANT", "") == "1"
+
+
+def validation_ranks(usual):
+    """A validation run's rank count: its usual one (1 or 2), or the other in the variant."""
+    return 3 - usual if RANK_VARIANT else usual
+
+
+VALIDATION_RANKS = validation_ranks(1)
 
 
 def pytest_addoption(parser):
@@ -141,50 +152,91 @@ def assert_one_error_line(r, expect, code=2):
 
 
 class BackgroundRuns:
-    """One-rank `pmps run`s that a fixture needs, started as soon as the session's tests are
-    collected, at the lowest CPU priority (nice 19), at most two at a time, the costliest first.
-    They take the core that the serial parts of the suite leave idle (pytest itself, mpiexec
-    start-ups, one-process tests: about half a core through tests/mpi), and cost the tests in
-    front about 1 % of a core while both cores are busy. A test module declares them as
-    BACKGROUND = {fixture name: {label: (cost, pmps arguments without --out)}}; the fixture
-    calls `background_runs.wait(label)`, which returns the run's output file."""
+    """The `pmps run`s that fixtures need (the validations' and the sessile drops'), started as
+    soon as the session's tests are collected, at the lowest CPU priority (nice 19), the
+    costliest first, as many at a time as their ranks fit on the machine's cores.
+
+    Why: these cases are small (300-7,000 fluid particles), and on two cores two one-rank runs
+    side by side finish sooner than the same two runs one after the other on two ranks each
+    (the Lobovsky dam break to 0.25 s: 16.2 s on 2 ranks, 19.7 s for two 1-rank runs at once,
+    31 and 19 CPU-s a run). They take the cores that the rest of the suite leaves idle (pytest
+    itself, mpiexec start-ups, one-process tests), cost the tests in front about 1 % of a core
+    while those keep both cores busy, and have both cores once tests/validation waits for them.
+
+    A test module declares them as BACKGROUND = {fixture name: {label: (cost, pmps arguments
+    without --out[, ranks])}} (cost: the run's CPU seconds, for the order; ranks: the
+    validations' by default); the fixture calls `background_runs.wait(label)`, which returns
+    the run's output file, and `background_runs.wall(label)` its wall time."""
 
     def __init__(self):
+        import threading
         self.dir = None
         self.queue, self.running, self.done = [], {}, {}
-        self.specs = {}
+        self.specs, self.ranks, self.walls = {}, {}, {}
+        self.lock = threading.Lock()
+        self.thread = None
+        try:
+            self.cores = len(os.sched_getaffinity(0))
+        except AttributeError:
+            self.cores = os.cpu_count() or 2
 
     def add(self, runs):
-        for label, (cost, args) in runs.items():
-            if label not in self.specs:
-                self.specs[label] = args
-                self.queue.append((cost, label))
-        self.queue.sort(key=lambda c: -c[0])
-        self._start()
+        with self.lock:
+            for label, spec in runs.items():
+                cost, args, *ranks = spec
+                if label not in self.specs:
+                    self.specs[label] = args
+                    self.ranks[label] = ranks[0] if ranks else VALIDATION_RANKS
+                    self.queue.append((cost, label))
+            self.queue.sort(key=lambda c: -c[0])
+            self._start()
+        if self.thread is None:
+            import threading
+            # a finished run makes room for the next even while one long test holds pytest
+            self.thread = threading.Thread(target=self._keep_going, daemon=True)
+            self.thread.start()
+
+    def _keep_going(self):
+        import time
+        while True:
+            time.sleep(0.2)
+            self.poll()
 
     def _start(self):
+        """Start queued runs, the costliest first, while their ranks fit on the free cores (one
+        run at least: a run of more ranks than cores starts alone)."""
         import tempfile
-        while self.queue and len(self.running) < 2:
+        import time
+        while self.queue:
+            busy = sum(self.ranks[label] for label in self.running)
+            fits = [k for k, (_, label) in enumerate(self.queue)
+                    if busy + self.ranks[label] <= self.cores]
+            if not fits and self.running:
+                return
+            _, label = self.queue.pop(fits[0] if fits else 0)
             if self.dir is None:
                 self.dir = Path(tempfile.mkdtemp(prefix="pmps-background-"))
-            _, label = self.queue.pop(0)
             d = self.dir / label
             d.mkdir()
-            cmd = ["mpiexec", "--quiet", "-n", "1", PYTHON, "-m", "pmps",
+            cmd = ["nice", "-n", "19", "mpiexec", "--quiet", "-n", str(self.ranks[label]),
+                   PYTHON, "-m", "pmps",
                    *[str(a) for a in self.specs[label]], "--out", str(d / "out.h5")]
             log = open(d / "log.txt", "w+")
             proc = subprocess.Popen(cmd, cwd=ROOT, env=pmps_env(), stdout=log,
-                                    stderr=subprocess.STDOUT, preexec_fn=lambda: os.nice(19))
-            self.running[label] = (proc, log, d)
+                                    stderr=subprocess.STDOUT)
+            self.running[label] = (proc, log, d, time.monotonic())
 
     def poll(self):
-        for label, (proc, log, d) in list(self.running.items()):
-            if proc.poll() is not None:
-                log.seek(0)
-                self.done[label] = (proc.returncode, log.read(), d / "out.h5")
-                log.close()
-                del self.running[label]
-        self._start()
+        import time
+        with self.lock:
+            for label, (proc, log, d, start) in list(self.running.items()):
+                if proc.poll() is not None:
+                    self.walls[label] = time.monotonic() - start
+                    log.seek(0)
+                    self.done[label] = (proc.returncode, log.read(), d / "out.h5")
+                    log.close()
+                    del self.running[label]
+            self._start()
 
     def wait(self, label, timeout=1800):
         import time
@@ -200,13 +252,19 @@ class BackgroundRuns:
         assert code == 0, f"background run {label} ({' '.join(self.specs[label])}) failed ({code}):\n{log}"
         return out
 
+    def wall(self, label):
+        """The wall time of a finished run [s] (beside other runs and tests)."""
+        return self.walls[label]
+
     def stop(self):
         import shutil
-        for proc, log, _ in self.running.values():
-            proc.kill()
-            proc.wait()
-            log.close()
-        self.running.clear()
+        with self.lock:
+            self.queue.clear()
+            for proc, log, _, _ in self.running.values():
+                proc.kill()
+                proc.wait()
+                log.close()
+            self.running.clear()
         if self.dir is not None:
             shutil.rmtree(self.dir, ignore_errors=True)
 
@@ -249,12 +307,6 @@ def pytest_collection_finish(session):
             BACKGROUND.add(runs)
 
 
-def pytest_runtest_logfinish(nodeid, location):
-    """A finished background run makes room for the next in the queue, whether or not a test
-    is waiting for one."""
-    BACKGROUND.poll()
-
-
 def pytest_sessionfinish(session):
     BACKGROUND.stop()
 
@@ -267,8 +319,8 @@ def background_runs():
 @pytest.fixture(scope="session")
 def results_dir():
     d = ROOT / "results" / "tests"
-    if VALIDATION_RANKS != 2:
-        d = d / f"ranks{VALIDATION_RANKS}"
+    if RANK_VARIANT:
+        d = d / "rank_variant"
     d.mkdir(parents=True, exist_ok=True)
     return d
 
@@ -308,9 +360,9 @@ def drop_laplace_error(results_dir, name, time, position, pressure, fluid, l0, s
 @pytest.fixture(scope="session")
 def dam_break(tmp_path_factory):
     """The shipped dam break (1152 fluid particles) to t = 0.56 s (T = 4.9, tau = 3.5) on 2 ranks,
-    shared by the validation and the migration tests."""
+    shared by the validation and the migration tests (whose water crosses the slabs' cut)."""
     from pmps.io.output import read_frames
     out = tmp_path_factory.mktemp("db") / "dam_break.h5"
     run_pmps(["run", "cases/dam_break.toml", "--out", out, "--quiet", "--end-time", "0.56"],
-             np=VALIDATION_RANKS, timeout=600)
+             np=validation_ranks(2), timeout=600)
     return read_frames(out)

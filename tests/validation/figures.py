@@ -1,19 +1,22 @@
 """The validation figures and their bands (docs/validation.md, "How the bounds are set").
 
-figures.toml holds each figure as measured on 2 ranks (what CI runs) and on 1 rank (the
-rank-count variant: the same physics summed in another order), and the figure's resolution.
-A test calls `band(name, value)`: the live value must lie within
+figures.toml holds each figure as measured on the rank count the suite runs it on (`ranks`: 1,
+or 2 for the shared dam break and the fine validations; conftest.validation_ranks), on the
+other rank count (`other_ranks`: the rank-count variant, the same physics summed in another
+order), and the figure's resolution. A test calls `band(name, value)`: the live value must lie
+within
 
-    half-width = max(3 |measured - v| over v in ranks1 and the variants, resolution)
+    half-width = max(3 |measured - v| over v in other_ranks and the variants, resolution)
 
 of the recorded one (`variants`: the same code's figure measured again, e.g. on another
 machine, whose compiled kernels round differently), so that its error stays within
-|measured| + half-width, the bound docs/validation.md tabulates. Every value a run gives is also written to
-results/tests/figures_ranks{N}.json; after a deliberate change of the physics,
+|measured| + half-width, the bound docs/validation.md tabulates. Every value a run gives is
+also written to results/tests/figures_suite.json (figures_rank_variant.json in the variant);
+after a deliberate change of the physics,
 
     python3 tests/validation/figures.py --update      (after PMPS_FIGURES=record ./run.sh test
                                                        tests/validation and the same with
-                                                       PMPS_VALIDATION_RANKS=1)
+                                                       PMPS_RANK_VARIANT=1)
 
 writes them into figures.toml and prints the table for docs/validation.md; say why in
 CHANGELOG.md. `python3 tests/validation/figures.py` prints the table alone, and
@@ -29,7 +32,8 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 FILE = HERE / "figures.toml"
-RANKS = int(os.environ.get("PMPS_VALIDATION_RANKS", "2"))
+# PMPS_RANK_VARIANT=1: the runs on the other rank count (conftest.validation_ranks)
+VARIANT = os.environ.get("PMPS_RANK_VARIANT", "") == "1"
 # PMPS_FIGURES=record: record every figure, assert none (the run before --update, after a
 # deliberate change: a test's first figure out of its band would stop it before its others)
 RECORD_ONLY = os.environ.get("PMPS_FIGURES", "") == "record"
@@ -41,12 +45,12 @@ def load():
 
 
 def half_width(f):
-    others = [f["ranks1"], *f.get("variants", [])]
+    others = [f["other_ranks"], *f.get("variants", [])]
     return max(max(3 * abs(f["measured"] - v) for v in others), f["resolution"])
 
 
 def _record(name, value):
-    out = ROOT / "results" / "tests" / f"figures_ranks{RANKS}.json"
+    out = ROOT / "results" / "tests" / f"figures_{'rank_variant' if VARIANT else 'suite'}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     data = json.loads(out.read_text()) if out.exists() else {}
     data[name] = float(value)
@@ -54,9 +58,9 @@ def _record(name, value):
 
 
 def band(name, value):
-    """Record the figure; on 2 ranks assert that it lies in its band."""
+    """Record the figure; on the suite's rank count assert that it lies in its band."""
     _record(name, value)
-    if RANKS != 2 or RECORD_ONLY:
+    if VARIANT or RECORD_ONLY:
         return
     f = load()[name]
     w = half_width(f)
@@ -70,19 +74,21 @@ def _fmt(f, x):
 
 
 def table():
-    lines = ["| figure | 2 ranks | 1 rank | band (half-width) | bound on the error | test |",
-             "|---|---|---|---|---|---|"]
+    lines = ["| figure | ranks | measured | on the other rank count | band (half-width) "
+             "| bound on the error | test |",
+             "|---|---|---|---|---|---|---|"]
     for name, f in load().items():
         w = half_width(f)
         bound = _fmt(f, abs(f["measured"]) + w).lstrip("+") if f.get("error", True) else "-"
-        lines.append(f"| {f['what']} | {_fmt(f, f['measured'])} | {_fmt(f, f['ranks1'])} | "
+        lines.append(f"| {f['what']} | {f.get('ranks', 1)} | {_fmt(f, f['measured'])} | "
+                     f"{_fmt(f, f['other_ranks'])} | "
                      f"{_fmt(f, w).lstrip('+')} | {bound} | "
                      f"`{f['test'].split('::')[-1]}` |")
     return "\n".join(lines)
 
 
 # The README's validation table: case, what is measured, against what. {name} is a figure as
-# measured on 2 ranks, signed; {name:abs} its size; {a,b,c:range} the smallest and largest of
+# the suite measures it, signed; {name:abs} its size; {a,b,c:range} the smallest and largest of
 # several. Rows without a figure quote the bound their test asserts.
 README_ROWS = [
     ("dam break, 1152 particles",
@@ -151,20 +157,20 @@ def readme_table():
 
 
 def update():
-    """Rewrite measured/ranks1 in figures.toml from the last runs' JSON records."""
-    def records(ranks):
-        f = ROOT / "results" / "tests" / f"figures_ranks{ranks}.json"
+    """Rewrite measured/other_ranks in figures.toml from the last runs' JSON records."""
+    def records(which):
+        f = ROOT / "results" / "tests" / f"figures_{which}.json"
         return json.loads(f.read_text()) if f.exists() else {}
-    two, one = records(2), records(1)
+    suite, variant = records("suite"), records("rank_variant")
     text = FILE.read_text().splitlines()
     name = None
     for i, line in enumerate(text):
         if line.startswith("["):
             name = line.strip("[] ")
-        elif name and line.startswith("measured =") and name in two:
-            text[i] = f"measured = {two[name]:.6g}"
-        elif name and line.startswith("ranks1 =") and name in one:
-            text[i] = f"ranks1 = {one[name]:.6g}"
+        elif name and line.startswith("measured =") and name in suite:
+            text[i] = f"measured = {suite[name]:.6g}"
+        elif name and line.startswith("other_ranks =") and name in variant:
+            text[i] = f"other_ranks = {variant[name]:.6g}"
     FILE.write_text("\n".join(text) + "\n")
 
 

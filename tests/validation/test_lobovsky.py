@@ -2,7 +2,7 @@
 measured pressures on the downstream wall (cases/dam_break_lobovsky.toml; the data and their
 sources in tests/reference/lobovsky_2014_h300_sensors.csv and lobovsky_2014_h300_curves.csv).
 
-One run, 2 ranks, to t* = t sqrt(g/H) = 5.6 (the case's end is t* = 6; the last measure, the
+One run on the validations' ranks (1; conftest.BackgroundRuns), to t* = t sqrt(g/H) = 5.6 (the case's end is t* = 6; the last measure, the
 noise to t* = 5.5 about a 20 ms running mean, needs 10 ms past it). Per sensor (gauges at the
 sensors' centres, their averaging the particles whose patch meets the 4.2 mm sensor): the arrival of the impact (the
 1 ms running mean first at p* = p/(rho g H) = 0.1), the peak of the 1 ms running mean in the
@@ -26,7 +26,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import ROOT, run_pmps, write_report
+from conftest import ROOT, VALIDATION_RANKS, run_pmps, validation_ranks, write_report
 from pmps.post.analysis import arrival_time, gauge_noise, load_reference, running_mean
 from pmps.io.output import read_frames, read_probes
 
@@ -69,18 +69,20 @@ def sensor_measures(t_star, p_star):
             "mean_quasi": float(p_star[quasi].mean())}
 
 
+RUN = ["run", "cases/dam_break_lobovsky.toml", "--quiet", "--end-time", repr(END_T_STAR * T_SCALE)]
+# the run starts with the session (conftest.BackgroundRuns), on the validations' ranks
+BACKGROUND = {"lobovsky": {"lobovsky": (80, RUN)}}
+
+
 @pytest.fixture(scope="module")
-def lobovsky(tmp_path_factory, results_dir):
-    return _run_lobovsky(tmp_path_factory.mktemp("lobovsky") / "dam_break_lobovsky.h5",
-                         results_dir, "dam_break_lobovsky.md")
+def lobovsky(background_runs, results_dir):
+    return _measure_lobovsky(background_runs.wait("lobovsky"), results_dir, "dam_break_lobovsky.md",
+                             VALIDATION_RANKS)
 
 
-def _run_lobovsky(out, results_dir, report, sets=(), timeout=1800):
-    """The case on 2 ranks to END_T_STAR (with `--set` overrides), its table written to
-    results_dir/report; the records and measures the tests read."""
-    run_pmps(["run", "cases/dam_break_lobovsky.toml", "--out", out, "--quiet",
-              "--end-time", repr(END_T_STAR * T_SCALE)] + (["--set", *sets] if sets else []),
-             np=2, timeout=timeout)
+def _measure_lobovsky(out, results_dir, report, ranks):
+    """The records and measures the tests read, of a run written to `out` on `ranks` ranks; its
+    table written to results_dir/report."""
     probes = read_probes(out)
     frames = read_frames(out, fields=("position", "velocity", "pressure", "active"))
     t_star = probes.time / T_SCALE
@@ -103,7 +105,7 @@ def _run_lobovsky(out, results_dir, report, sets=(), timeout=1800):
                     f"| {m['noise']:.0%} |")
     sel = (curves["sensor"] == 1) & (curves["t_star"] >= 3.5) & (curves["t_star"] <= 5.5)
     curve_quasi = float(curves["p_star"][sel].mean())
-    rows.append(f"\nl0 = {frames.attrs['l0'] * 1000:.1f} mm, 2 ranks, to t* = {t_star[-1]:.2f}. "
+    rows.append(f"\nl0 = {frames.attrs['l0'] * 1000:.1f} mm, {ranks} rank(s), to t* = {t_star[-1]:.2f}. "
                 f"Sensor 1, mean p* over t* 3.5-5.5: {measures['sensor_1']['mean_quasi']:.3f} "
                 f"(digitised curve: {curve_quasi:.3f}).")
     write_report(results_dir, report, rows)
@@ -203,8 +205,10 @@ def test_fine_lobovsky_at_twice_the_resolution(tmp_path, results_dir):
     within the factor PEAK_FACTOR of the measured median, which the 5 mm run misses (measured
     2026-12-21: 1.11 times the median at 2.5 mm, 1.60 at 5 mm). The noise and the other sensors
     are in the table (results/tests/dam_break_lobovsky_fine.md): the noise is 54-63 %, as at 5 mm."""
-    r = _run_lobovsky(tmp_path / "dam_break_lobovsky_fine.h5", results_dir,
-                      "dam_break_lobovsky_fine.md", FINE, timeout=3600)
+    out = tmp_path / "dam_break_lobovsky_fine.h5"
+    ranks = validation_ranks(2)
+    run_pmps(RUN + ["--out", out, "--set", *FINE], np=ranks, timeout=3600)
+    r = _measure_lobovsky(out, results_dir, "dam_break_lobovsky_fine.md", ranks)
     assert r["frames"].attrs["l0"] == pytest.approx(0.0025)
     problem = _ran_whole_and_sane(r)
     assert problem is None, problem

@@ -25,7 +25,7 @@ figure's resolution)); the figures are in tests/validation/figures.toml and its 
 import numpy as np
 import pytest
 
-from conftest import ROOT, VALIDATION_RANKS, run_pmps, write_report
+from conftest import ROOT, write_report
 from figures import band
 from pmps.io.output import read_frames, read_probes
 from pmps.post.analysis import arrival_time, load_reference, running_mean
@@ -56,13 +56,15 @@ def pressure_measures(t, p1, p3, p5, p7):
             "top_mean": float(0.5 * (p5[top] + p7[top]).mean())}
 
 
+# the run starts with the session (conftest.BackgroundRuns), on the validations' ranks
+BACKGROUND = {"spheric": {"spheric": (47, [
+    "run", "cases/dam_break_obstacle_3d.toml", "--quiet", "--set", f"particles.spacing={L0}",
+    "--set", f"time.dt_max={DT_MAX}", "--set", "output.interval=0.5", "--end-time", str(END)])}}
+
+
 @pytest.fixture(scope="module")
-def spheric(tmp_path_factory):
-    out = tmp_path_factory.mktemp("spheric") / "dam_break_obstacle_3d.h5"
-    run_pmps(["run", "cases/dam_break_obstacle_3d.toml", "--out", out, "--quiet",
-              "--set", f"particles.spacing={L0}", "--set", f"time.dt_max={DT_MAX}",
-              "--set", "output.interval=0.5",
-              "--end-time", str(END)], np=VALIDATION_RANKS, timeout=900)
+def spheric(background_runs):
+    out = background_runs.wait("spheric")
     probes = read_probes(out)
     frames = read_frames(out, fields=("position", "velocity", "pressure", "active"))
     return probes, frames

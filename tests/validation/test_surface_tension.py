@@ -1,4 +1,5 @@
-"""Surface tension and several fluids: coarse and short runs on 2 ranks.
+"""Surface tension and several fluids: coarse and short runs, side by side on the validations'
+ranks (conftest.BackgroundRuns).
 
 Each test prints its comparison (see it with `./run.sh test -s tests/validation/test_surface_tension.py`)
 and writes it to results/tests/.
@@ -8,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import VALIDATION_RANKS, drop_laplace_error, run_pmps, write_report
+from conftest import drop_laplace_error, write_report
 from figures import band
 from pmps.post.analysis import (block_standard_error, lamb_period, linear_fit, mode_amplitude,
                                  zero_crossings)
@@ -19,41 +20,76 @@ SIGMA_ETHANOL, RHO_ETHANOL = 0.02361, 797.88
 CIRCLE_SETTLED = 0.05   # [s]: from here the circular drop's inside pressure is averaged
 
 
-def run(tmp_path_factory, name, *sets, end=None):
-    out = tmp_path_factory.mktemp(name) / f"{name}.h5"
-    args = ["run", f"cases/{name}.toml", "--out", out, "--quiet"]
+def case_run(name, *sets, end=None):
+    """`pmps run` arguments (without --out) of cases/NAME.toml with `--set` overrides."""
+    args = ["run", f"cases/{name}.toml", "--quiet"]
     if end is not None:
         args += ["--end-time", end]
     if sets:
         args += ["--set", *sets]
-    run_pmps(args, np=VALIDATION_RANKS, timeout=600)
-    return read_frames(out)
+    return args
+
+
+DROPS_IN_LIQUID = [([], "equal densities"),
+                   (["fluids.B.density=1200"], "outer liquid 1.2 times denser"),
+                   (["fluids.A.density=1200"], "drop 1.2 times denser")]
+
+# The runs start with the session, side by side (conftest.BackgroundRuns), on the validations'
+# ranks: {fixture: {label: (CPU seconds, for the order; arguments)}}; the sessile drops' below
+BACKGROUND = {
+    "ethanol": {"ethanol_drop": (5, case_run("ethanol_drop", end=0.021))},
+    "circular": {"circular_drop": (12, case_run("circular_drop", "particles.spacing=0.0002"))},
+    "potential_drop": {"circular_drop_potential": (
+        2, case_run("circular_drop", "particles.spacing=0.0002",
+                    "method.surface_tension_model=potential", end=0.01))},
+    "layered": {"layered_tank": (10, case_run("layered_tank", "particles.spacing=0.2/24", end=1.3))},
+    "melt": {"melt_into_water": (5, case_run("melt_into_water", "particles.spacing=0.005", end=0.3))},
+    "drops_in_liquid": {f"drop_in_liquid_{k}": (5, case_run("drop_in_liquid", *sets, end=0.02))
+                        for k, (sets, _) in enumerate(DROPS_IN_LIQUID)},
+}
+
+
+def frames(background_runs, label):
+    return read_frames(background_runs.wait(label))
 
 
 @pytest.fixture(scope="module")
-def ethanol(tmp_path_factory):
+def ethanol(background_runs):
     """The square drop of Gudemenko et al. (2016) with 30 x 30 particles (l0 = 0.1 mm, the case's) to t = 0.021 s."""
-    return run(tmp_path_factory, "ethanol_drop", end=0.021)
+    return frames(background_runs, "ethanol_drop")
 
 
 @pytest.fixture(scope="module")
-def circular(tmp_path_factory):
+def circular(background_runs):
     """The still circular drop, R = 2 mm, l0 = 0.2 mm (316 particles), to 0.2 s (the case's end)."""
-    return run(tmp_path_factory, "circular_drop", "particles.spacing=0.0002")
+    return frames(background_runs, "circular_drop")
 
 
 @pytest.fixture(scope="module")
-def layered(tmp_path_factory):
+def potential_drop(background_runs):
+    """The circular drop held by the potential model, to 0.01 s."""
+    return frames(background_runs, "circular_drop_potential")
+
+
+@pytest.fixture(scope="module")
+def layered(background_runs):
     """Water under kerosene, l0 = 0.2/24 m (288 particles per layer), to 1.3 s: the slopes are
     averaged over 1 s, as the still-water test averages its bottom pressure (the slopes of 0.1 s
     windows scatter by +-10-25 %; over 0.3-0.8 s they were -3.4 % and +3.0 %)."""
-    return run(tmp_path_factory, "layered_tank", "particles.spacing=0.2/24", end=1.3)
+    return frames(background_runs, "layered_tank")
 
 
 @pytest.fixture(scope="module")
-def melt(tmp_path_factory):
+def melt(background_runs):
     """Tin into water at l0 = 5 mm to t = 0.3 s (the melt is in the pool by then)."""
-    return run(tmp_path_factory, "melt_into_water", "particles.spacing=0.005", end=0.3)
+    return frames(background_runs, "melt_into_water")
+
+
+@pytest.fixture(scope="module")
+def drops_in_liquid(background_runs):
+    """The three drops in liquid of DROPS_IN_LIQUID, by label, to 0.02 s."""
+    return {label: frames(background_runs, f"drop_in_liquid_{k}")
+            for k, (_, label) in enumerate(DROPS_IN_LIQUID)}
 
 
 @pytest.mark.validation
@@ -104,7 +140,7 @@ def test_circular_drop_laplace_pressure(circular, results_dir):
 
 
 @pytest.mark.validation
-def test_circular_drop_pressure_potential_model(tmp_path_factory, results_dir):
+def test_circular_drop_pressure_potential_model(potential_drop, results_dir):
     """Kondo et al.'s potential holds the drop; its MPS pressure inside carries, besides
     Laplace's sigma/R, the potential's cohesion: an internal pressure P_int = C l0 x (the
     lattice's virial, `pmps.physics.surface_tension.potential.potential_virial`), 1.7 sigma/l0 at re = 4 l0, which the
@@ -115,8 +151,7 @@ def test_circular_drop_pressure_potential_model(tmp_path_factory, results_dir):
     from pmps.physics.surface_tension.potential import potential_virial
     from pmps.io.case import load_case
     from pmps.physics.surface_tension.potential import pair_coefficients
-    r = run(tmp_path_factory, "circular_drop", "particles.spacing=0.0002",
-            "method.surface_tension_model=potential", end=0.01)
+    r = potential_drop
     l0 = r.attrs["l0"]
     fluid = r.kind == 0
     R = math.sqrt(fluid.sum() * l0 * l0 / math.pi)
@@ -149,15 +184,13 @@ SESSILE = {
 }
 
 
-# each drop on one rank: a drop of 358 particles gains nothing from a second rank
-# (bench/results.md: at 1152 particles a step on 2 ranks takes longer than on 1); the runs start
-# with the session, in the background (conftest.BackgroundRuns), the 120-degree drop (as many
-# steps as the other two together) first
-BACKGROUND = {"sessile_drops": {
-    f"sessile_drop_{angle:g}": (2 if sets else 1, ["run", "cases/sessile_drop.toml", "--quiet",
-                                                   "--set", f"fluids.water.contact_angle={angle}",
-                                                   *sets])
-    for angle, sets in SESSILE.items()}}
+# each drop on one rank, in the variant too: a drop of 358 particles gains nothing from a second
+# rank (bench/results.md: at 1152 particles a step on 2 ranks takes longer than on 1); the
+# 120-degree drop (as many steps as the other two together) first
+BACKGROUND["sessile_drops"] = {
+    f"sessile_drop_{angle:g}": (85 if sets else 45,
+                                case_run("sessile_drop", f"fluids.water.contact_angle={angle}", *sets), 1)
+    for angle, sets in SESSILE.items()}
 
 
 @pytest.fixture(scope="module")
@@ -238,12 +271,8 @@ def _laplace_jump(r, t_from):
 
 
 @pytest.mark.validation
-@pytest.mark.parametrize("sets,label", [
-    ([], "equal densities"),
-    (["fluids.B.density=1200"], "outer liquid 1.2 times denser"),
-    (["fluids.A.density=1200"], "drop 1.2 times denser"),
-])
-def test_drop_in_liquid_laplace_pressure(tmp_path_factory, results_dir, sets, label):
+@pytest.mark.parametrize("label", [label for _, label in DROPS_IN_LIQUID])
+def test_drop_in_liquid_laplace_pressure(drops_in_liquid, results_dir, label):
     """A circular drop of A at rest in B (closed box, no gravity), R = 10 l0: the pressure
     jump p_A - p_B is Laplace's sigma_AB / R, time-averaged over 8-20 ms. Measured (2 ranks):
     +4.1 % (equal densities), -0.2 % (outer liquid denser), +12.1 % (drop denser: a bias of
@@ -251,9 +280,9 @@ def test_drop_in_liquid_laplace_pressure(tmp_path_factory, results_dir, sets, la
     errors of these means are 1-2 %, and the jump swings with the drop's slow oscillation (with
     equal densities +13 % over 20-50 ms, -0.2 % over 50-80 ms). With the outer liquid denser the
     interface goes unstable after 37 ms (docs/validation.md), so the window ends at 20 ms. Bands:
-    tests/validation/figures.toml (the 1-rank variant sets their width, docs/validation.md),
+    tests/validation/figures.toml (the rank-count variant sets their width, docs/validation.md),
     and the run completes, keeps its particles and stays finite."""
-    r = run(tmp_path_factory, "drop_in_liquid", *sets, end=0.02)
+    r = drops_in_liquid[label]
     a = r.kind == 0
     assert r.time[-1] == pytest.approx(0.02)
     assert r.active[:, a].all() and np.isfinite(r.position).all() and np.isfinite(r.pressure).all()

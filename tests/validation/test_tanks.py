@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import pmps
-from conftest import VALIDATION_RANKS, ROOT, run_pmps, write_report
+from conftest import ROOT, write_report
 from figures import band
 from pmps.post.analysis import (compare_column_height, compare_martin_moyce, dam_break_curves,
                                 dam_break_geometry, load_reference, reference_path)
@@ -93,11 +93,16 @@ def test_dam_break_conserves_particles_and_stays_in_tank(dam_break):
     band("dam_break_number_density", float(np.mean(dev)))
 
 
+# The runs start with the session, side by side (conftest.BackgroundRuns), on the validations'
+# ranks: {fixture: {label: (CPU seconds, for the order; arguments)}}
+BACKGROUND = {"hydrostatic": {"hydrostatic": (15, ["run", "cases/hydrostatic.toml", "--quiet"])},
+              "sloshing": {"sloshing": (25, ["run", "cases/sloshing.toml", "--quiet"])}}
+
+
 @pytest.fixture(scope="module")
-def hydrostatic(tmp_path_factory, results_dir):
-    """Still water 0.3 m deep for 2 s on 2 ranks; the bottom row's pressure over the last second."""
-    out = tmp_path_factory.mktemp("hs") / "hydrostatic.h5"
-    run_pmps(["run", "cases/hydrostatic.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS, timeout=900)
+def hydrostatic(background_runs, results_dir):
+    """Still water 0.3 m deep for 2 s; the bottom row's pressure over the last second."""
+    out = background_runs.wait("hydrostatic")
     with pmps.open(out) as res:
         r = types.SimpleNamespace(
             attrs=res.attrs, kind=res.kind, time=res.times, step=res.steps, probes=res.probes,
@@ -163,7 +168,7 @@ def _probe_from_frame(spec, l0, n0, r, k):
 
 @pytest.mark.validation
 def test_hydrostatic_gauges(hydrostatic, results_dir):
-    """The case's gauges (sampled after every step, on 2 ranks): the pressure 0.2 m below the
+    """The case's gauges (sampled after every step): the pressure 0.2 m below the
     surface is rho g times its depth below the measured level, the level is the water's depth,
     and at every frame each gauge reads what its definition gives from the frame's particles."""
     import tomllib
@@ -196,10 +201,9 @@ def test_hydrostatic_gauges(hydrostatic, results_dir):
 
 
 @pytest.fixture(scope="module")
-def sloshing(tmp_path_factory):
-    """cases/sloshing.toml: one period of sideways motion, then free sloshing to 4 s (2 ranks)."""
-    out = tmp_path_factory.mktemp("slosh") / "sloshing.h5"
-    run_pmps(["run", "cases/sloshing.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS, timeout=900)
+def sloshing(background_runs):
+    """cases/sloshing.toml: one period of sideways motion, then free sloshing to 4 s."""
+    out = background_runs.wait("sloshing")
     with pmps.open(out) as r:
         return types.SimpleNamespace(kind=r.kind, time=r.times, position=r.series("position"),
                                      active=r.series("active"))

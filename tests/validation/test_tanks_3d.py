@@ -8,19 +8,29 @@ import numpy as np
 import pytest
 
 import pmps
-from conftest import VALIDATION_RANKS, drop_laplace_error, run_pmps, write_report
+from conftest import VALIDATION_RANKS, drop_laplace_error, run_pmps, validation_ranks, write_report
 from figures import band
 
 G = 9.81
 
 
+DAM_BREAK_3D = ["run", "cases/dam_break_3d.toml", "--quiet", "--end-time", "0.56"]
+SLOSHING_3D = ["run", "cases/sloshing_3d.toml", "--quiet"]
+# The runs start with the session, side by side (conftest.BackgroundRuns), on the validations'
+# ranks: {fixture: {label: (CPU seconds, for the order; arguments)}}
+BACKGROUND = {
+    "still_tank_3d": {"still_tank_3d": (23, ["run", "cases/still_tank_3d.toml", "--quiet"])},
+    "dam_break_3d": {"dam_break_3d": (11, DAM_BREAK_3D)},
+    "spherical_drop": {"spherical_drop": (18, ["run", "cases/spherical_drop.toml", "--quiet"])},
+    "sloshing_3d": {"sloshing_3d": (45, SLOSHING_3D)},
+}
+
+
 @pytest.fixture(scope="module")
-def still_tank_3d(tmp_path_factory, results_dir):
-    """Still water 0.2 m deep in a 0.3 m x 0.3 m box for 1 s on 2 ranks; the bottom layer's
-    pressure over the last half second."""
-    out = tmp_path_factory.mktemp("st3d") / "still_tank_3d.h5"
-    run_pmps(["run", "cases/still_tank_3d.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS,
-             timeout=900)
+def still_tank_3d(background_runs, results_dir):
+    """Still water 0.2 m deep in a 0.3 m x 0.3 m box for 1 s; the bottom layer's pressure over
+    the last half second."""
+    out = background_runs.wait("still_tank_3d")
     with pmps.open(out) as res:
         r = types.SimpleNamespace(
             attrs=res.attrs, kind=res.kind, time=res.times, probes=res.probes,
@@ -75,14 +85,10 @@ def test_still_tank_3d_pressure_noise(still_tank_3d):
     band("still_tank_3d_checkerboard", checker)
 
 
-def _run_dam_break_3d(out, sets=()):
-    """cases/dam_break_3d.toml (with --set `sets`) to t = 0.56 s (T = 4.9, tau = 3.5) on the
-    validation's ranks: its front and column curves, whether it kept its particles, l0."""
+def _dam_break_3d(out):
+    """A run of cases/dam_break_3d.toml to t = 0.56 s (T = 4.9, tau = 3.5) written to `out`: its
+    front and column curves, whether it kept its particles, l0."""
     from pmps.post.analysis import dam_break_curves, dam_break_geometry
-    args = ["run", "cases/dam_break_3d.toml", "--out", out, "--quiet", "--end-time", "0.56"]
-    if sets:
-        args += ["--set", *sets]
-    run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
     with pmps.open(out) as r:
         geo = dam_break_geometry(r.case)
         assert geo == {"a": 0.25, "n2": 2.0, "wall_x": 0.0, "floor_y": 0.0, "g": G}
@@ -114,10 +120,10 @@ def _front_and_column(curves, results_dir, name):
 
 
 @pytest.fixture(scope="module")
-def dam_break_3d(tmp_path_factory):
+def dam_break_3d(background_runs):
     """The 3D dam break (cases/dam_break_3d.toml: a = 0.25 m, n^2 = 2, the tank's full 0.15 m
-    width, l0 = a/10) to t = 0.56 s on 2 ranks: its front and column."""
-    return _run_dam_break_3d(tmp_path_factory.mktemp("db3d") / "dam_break_3d.h5")
+    width, l0 = a/10) to t = 0.56 s: its front and column."""
+    return _dam_break_3d(background_runs.wait("dam_break_3d"))
 
 
 @pytest.mark.validation
@@ -143,7 +149,9 @@ def fine_dam_break_3d(tmp_path_factory, results_dir):
     At this resolution the run-up on the far wall climbs past the case's walls (0.6 m) and
     domain (0.8 m) by 0.52 s: walls to 1.2 m and the domain to 1.6 m keep every particle."""
     out = tmp_path_factory.mktemp("db3d_fine") / "dam_break_3d_fine.h5"
-    curves, kept, l0, n = _run_dam_break_3d(out, FINE_DAM_BREAK_3D)
+    run_pmps(DAM_BREAK_3D + ["--out", out, "--set", *FINE_DAM_BREAK_3D], np=validation_ranks(2),
+             timeout=3600)
+    curves, kept, l0, n = _dam_break_3d(out)
     assert kept and l0 == 0.0125 and n == 9600
     return _front_and_column(curves, results_dir, "dam_break_3d_fine.md")
 
@@ -170,15 +178,12 @@ def test_fine_dam_break_3d_front_within_5_percent(fine_dam_break_3d):
 
 
 @pytest.mark.validation
-def test_spherical_drop_laplace_pressure(tmp_path_factory, results_dir):
+def test_spherical_drop_laplace_pressure(spherical_drop, results_dir):
     """A still ethanol sphere (cases/spherical_drop.toml: R = 8 l0, the curvature model with the
     3D quadric fit) holds Laplace's 2 sigma / R inside (R of the particles' volume): the
     pressure more than 4 l0 inside, averaged over 20-60 ms (it settles in about 20 ms; over
     5-20 ms its mean is 10 % lower, with a standard error of 7 %); no particle lost."""
-    out = tmp_path_factory.mktemp("drop3d") / "spherical_drop.h5"
-    run_pmps(["run", "cases/spherical_drop.toml", "--out", out, "--quiet"], np=VALIDATION_RANKS,
-             timeout=900)
-    with pmps.open(out) as res:
+    with pmps.open(spherical_drop) as res:
         l0, kind, time = res.attrs["l0"], res.kind, res.times
         position, pressure, active = (res.series(n) for n in ("position", "pressure", "active"))
     fluid = kind == 0
@@ -189,14 +194,14 @@ def test_spherical_drop_laplace_pressure(tmp_path_factory, results_dir):
     band("laplace_spherical_drop", error)
 
 
-def _run_sloshing_3d(out, sets=()):
-    """cases/sloshing_3d.toml (with --set `sets`) on the validation's ranks; its wall time."""
-    args = ["run", "cases/sloshing_3d.toml", "--out", out, "--quiet"]
-    if sets:
-        args += ["--set", *sets]
-    start = clock.monotonic()
-    run_pmps(args, np=VALIDATION_RANKS, timeout=3600)
-    wall = clock.monotonic() - start
+@pytest.fixture(scope="module")
+def spherical_drop(background_runs):
+    """cases/spherical_drop.toml to its end (60 ms): the output file."""
+    return background_runs.wait("spherical_drop")
+
+
+def _sloshing_3d(out, wall):
+    """A run of cases/sloshing_3d.toml written to `out` in `wall` seconds."""
     with pmps.open(out) as res:
         return types.SimpleNamespace(
             attrs=res.attrs, kind=res.kind, time=res.times, probes=res.probes, wall=wall,
@@ -219,10 +224,11 @@ def _first_mode(r):
 
 
 @pytest.fixture(scope="module")
-def sloshing_3d(tmp_path_factory, results_dir):
+def sloshing_3d(background_runs):
     """cases/sloshing_3d.toml (water 0.5 x 0.15 x 0.3 m, l0 = 2.5 cm, 1440 fluid particles): one
-    period of motion along x, then free sloshing to 3.5 s, on 2 ranks; its wall time."""
-    return _run_sloshing_3d(tmp_path_factory.mktemp("slosh3d") / "sloshing_3d.h5")
+    period of motion along x, then free sloshing to 3.5 s; its wall time (beside other runs)."""
+    out = background_runs.wait("sloshing_3d")
+    return _sloshing_3d(out, background_runs.wall("sloshing_3d"))
 
 
 @pytest.mark.slow
@@ -250,7 +256,7 @@ def test_sloshing_3d_first_mode_period(sloshing_3d, results_dir):
     swing = float(np.corrcoef(left, right)[0, 1])
     write_report(results_dir, "sloshing_3d.md",
                  f"3D sloshing (l0 = {l0} m, {fluid.sum()} fluid particles, {r.wall:.0f} s wall "
-                 f"time on {VALIDATION_RANKS} rank(s)), first mode: period {T:.4f} s against "
+                 f"time on {VALIDATION_RANKS} rank(s), beside other runs), first mode: period {T:.4f} s against "
                  f"linear theory {T1:.4f} s ({T / T1 - 1:+.2%}); centre-of-mass amplitude "
                  f"{a * 1e3:.2f} mm, decay {decay:.2f} 1/s (damping ratio {zeta:.1%}), fit residual "
                  f"{rms * 1e3:.3f} mm; end-wall levels: ranges {np.ptp(left) * 1e3:.1f} and "
@@ -310,11 +316,15 @@ def test_fine_sloshing_3d_first_mode_period(tmp_path, results_dir):
     """The 3D sloshing at L/l0 = 40 (l0 = 12.5 mm, 11,520 fluid particles; ./run.sh validate):
     the first mode's period against linear theory, as the 2D tank at the same L/l0; figures and
     bands in docs/validation.md. Six minutes on 2 ranks, ten on one."""
-    r = _run_sloshing_3d(tmp_path / "sloshing_3d_fine.h5", ["particles.spacing=0.0125"])
+    out, ranks = tmp_path / "sloshing_3d_fine.h5", validation_ranks(2)
+    start = clock.monotonic()
+    run_pmps(SLOSHING_3D + ["--out", out, "--set", "particles.spacing=0.0125"], np=ranks,
+             timeout=3600)
+    r = _sloshing_3d(out, clock.monotonic() - start)
     assert r.attrs["l0"] == 0.0125 and (r.kind == 0).sum() == 11520
     T, T1, a, decay, rms, zeta = _first_mode(r)
     write_report(results_dir, "sloshing_3d_fine.md",
-                 f"3D sloshing at L/l0 = 40 ({r.wall:.0f} s wall time on {VALIDATION_RANKS} "
+                 f"3D sloshing at L/l0 = 40 ({r.wall:.0f} s wall time on {ranks} "
                  f"rank(s)), first mode: period {T:.4f} s against linear theory {T1:.4f} s "
                  f"({T / T1 - 1:+.2%}); centre-of-mass amplitude {a * 1e3:.2f} mm, decay "
                  f"{decay:.2f} 1/s (damping ratio {zeta:.1%}), fit residual {rms * 1e3:.3f} mm")
