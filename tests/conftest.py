@@ -272,22 +272,41 @@ class BackgroundRuns:
 BACKGROUND = BackgroundRuns()
 
 
+# What the suite runs, as cases and options, in two sets (2D, 3D) that compile every kernel
+# signature the pmps runs of the suite use (the unit tests' own calls compile in pytest)
+WARM_UP = {
+    "2d": [("circular_drop",), ("drop_in_liquid",), ("sessile_drop",), ("hydrostatic",),
+           ("dam_break", "method.laplacian=least_squares", "method.shifting=lind",
+            "method.surface_detector=first_moment", "method.source=higher_order"),
+           ("dam_break", "method.laplacian=higher_order", "method.shifting=optimized"),
+           ("melt_into_water",), ("piston",), ("sloshing",), ("layered_tank",)],
+    "3d": [("spherical_drop",), ("still_tank_3d",), ("dam_break_3d",), ("sloshing_3d",)],
+}
+
+
 def _compile_kernels_side_by_side():
-    """With an empty kernel cache (a fresh clone), compile the 2D and the 3D kernels in two
-    processes at once, a few steps of a 2D and a 3D drop (surface tension too), before the tests
-    start: otherwise the first tests compile both one after the other, on every rank (a fresh
-    clone's batch of shipped cases: 54 s, against 26 s for this and 12 s for the batch after
-    it). A failure here shows again in the tests, so it is not reported."""
+    """With an empty kernel cache (a fresh clone), compile the kernels before the tests start:
+    two steps of each run of WARM_UP, the 2D set and the 3D set in two processes at once (about
+    20 s). Otherwise a kernel compiles where it is first used, on every rank of that run and in
+    the background runs beside it (in a fresh clone the suite took 465 s and 885 CPU-s, against
+    422 s and 798 CPU-s with the cache warm). A failure here shows again in the tests, so it is
+    not reported."""
     cache = os.environ.get("NUMBA_CACHE_DIR")
     if not cache or any(Path(cache).rglob("*.nbi")):
         return
+    import json
     import tempfile
     with tempfile.TemporaryDirectory() as d:
-        procs = [subprocess.Popen([PYTHON, "-m", "pmps", "run", f"cases/{case}.toml", "--max-steps",
-                                   "2", "--quiet", "--out", str(Path(d) / f"{case}.h5")],
-                                  cwd=ROOT, env=pmps_env(), stdout=subprocess.DEVNULL,
-                                  stderr=subprocess.DEVNULL)
-                 for case in ("circular_drop", "spherical_drop")]
+        procs = []
+        for name, runs in WARM_UP.items():
+            spec = [["run", f"cases/{case}.toml", "--max-steps", "2", "--quiet",
+                     "--out", str(Path(d) / f"{name}_{k}.h5")]
+                    + [a for s in sets for a in ("--set", s)]
+                    for k, (case, *sets) in enumerate(runs)]
+            (Path(d) / f"{name}.json").write_text(json.dumps(spec))
+            procs.append(subprocess.Popen(
+                [PYTHON, str(ROOT / "tests" / "mpi" / "mpi_runs.py"), str(Path(d) / f"{name}.json")],
+                cwd=ROOT, env=pmps_env(), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
         for proc in procs:
             try:
                 proc.wait(timeout=600)
