@@ -284,10 +284,10 @@ WARM_UP = {
 }
 
 
-def _compile_kernels_side_by_side():
+def _compile_kernels_side_by_side(quick=False):
     """With an empty kernel cache (a fresh clone), compile the kernels before the tests start:
     two steps of each run of WARM_UP, the 2D set and the 3D set in two processes at once (about
-    20 s). Otherwise a kernel compiles where it is first used, on every rank of that run and in
+    20 s; for --quick, whose runs use fewer kernels, the first run of each set). Otherwise a kernel compiles where it is first used, on every rank of that run and in
     the background runs beside it (in a fresh clone the suite took 465 s and 885 CPU-s, against
     422 s and 798 CPU-s with the cache warm). A failure here shows again in the tests, so it is
     not reported."""
@@ -299,6 +299,7 @@ def _compile_kernels_side_by_side():
     with tempfile.TemporaryDirectory() as d:
         procs = []
         for name, runs in WARM_UP.items():
+            runs = runs[:1] if quick else runs
             spec = [["run", f"cases/{case}.toml", "--max-steps", "2", "--quiet",
                      "--out", str(Path(d) / f"{name}_{k}.h5")]
                     + [a for s in sets for a in ("--set", s)]
@@ -320,7 +321,7 @@ def pytest_collection_finish(session):
     kernels are compiled, if the cache is empty)."""
     if session.config.option.collectonly:
         return
-    _compile_kernels_side_by_side()
+    _compile_kernels_side_by_side(quick=session.config.getoption("--quick"))
     for item in session.items:
         for runs in _background_of(item):
             BACKGROUND.add(runs)

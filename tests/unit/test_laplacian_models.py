@@ -9,7 +9,7 @@ import pytest
 from pmps.core.lattice import ideal_lattice_constants
 from pmps.core.neighbours import neighbour_list
 from pmps.core.vector import space
-from pmps.physics.pressure.matrix import HIGHER_ORDER, LEAST_SQUARES, ppe_matrix
+from pmps.physics.pressure.matrix import HIGHER_ORDER, KOSHIZUKA_OKA, LEAST_SQUARES, ppe_matrix
 
 FLUID, WALL, DUMMY = 0, 1, 2
 L0 = 0.01
@@ -50,7 +50,7 @@ def matrices(pos, kind, unknown_mask, re_over_l0):
               re, 0.0, unknown.copy())
     ls, pc = ppe_matrix(*common, 2 * re, 0, m, np.empty(0, np.int32), space(dim), LEAST_SQUARES,
                         row_scale)
-    ko, _ = ppe_matrix(*common, 0.0, 0, m, np.empty(0, np.int32), space(dim))
+    ko, _ = ppe_matrix(*common, 0.0, 0, m, np.empty(0, np.int32), space(dim), KOSHIZUKA_OKA, 0.0)
     assert np.array_equal(pc[2], ko[2]) and np.array_equal(pc[1], ko[1])  # P: K&O's rows
     return dense(ls, m), dense(ko, m), row_scale
 

@@ -5,7 +5,7 @@ import pytest
 from pmps.core.lattice import ideal_lattice_constants
 from pmps.core.neighbours import neighbour_list
 from pmps.physics.number_density import number_density
-from pmps.physics.pressure.matrix import ppe_matrix
+from pmps.physics.pressure.matrix import KOSHIZUKA_OKA, ppe_matrix
 from pmps.core.vector import space
 
 FLUID, WALL, DUMMY = 0, 1, 2
@@ -41,7 +41,8 @@ def assemble(pos, dirichlet, re_over_l0=3.1, l0=0.01, density=None, shift=0.0, p
     row_of_centre = unknown.copy()
     (rp, cols, vals, _, off, _), (rp_pc, cols_pc, vals_pc, _, off_pc, _) = ppe_matrix(
         pos, kind, density, unknown, centres, indptr[:-1], short_end, indptr[1:], indices, re,
-        shift, row_of_centre, pc_radius * l0, 0, int(free.sum()), np.empty(0, np.int32), space(2))
+        shift, row_of_centre, pc_radius * l0, 0, int(free.sum()), np.empty(0, np.int32), space(2),
+        KOSHIZUKA_OKA, 0.0)
     assert len(off) == len(off_pc) == 0 and cols.dtype == np.int32  # one rank: all diagonal block
     m = int(free.sum())
     A = dense(rp, cols, vals, m)

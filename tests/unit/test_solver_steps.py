@@ -8,7 +8,7 @@ import pytest
 from conftest import ROOT
 from pmps.core.neighbours import neighbour_list
 from pmps.physics.number_density import number_density
-from pmps.physics.pressure.matrix import ppe_matrix
+from pmps.physics.pressure.matrix import KOSHIZUKA_OKA, ppe_matrix
 from pmps.io.probes import probe_partials
 from pmps.core.vector import space
 
@@ -85,7 +85,8 @@ def test_ppe_diagonal_holds_the_compressibility_term(still_tank):
     def diag(shift):
         (rp, cols, vals, *_), _ = ppe_matrix(
             pos, np.zeros(n, np.int8), np.full(n, 1000.0), unknown, centres, ip[:-1], se, ip[1:],
-            ix, sim.re_lap, shift, unknown.copy(), 0.0, 0, m, np.empty(0, np.int64), sim.space)
+            ix, sim.re_lap, shift, unknown.copy(), 0.0, 0, m, np.empty(0, np.int32), sim.space,
+            KOSHIZUKA_OKA, 0.0)
         return np.array([vals[rp[r]:rp[r + 1]][cols[rp[r]:rp[r + 1]] == r][0] for r in range(m)])
 
     alpha = sim.compressibility
