@@ -18,9 +18,8 @@ ROOT = Path(__file__).resolve().parents[1]
 PYTHON = os.environ.get("PMPS_PYTHON", sys.executable)
 # The validations' rank counts: 1 for the CI-sized ones (conftest.BackgroundRuns runs them side
 # by side), 2 for the fine ones (./run.sh validate) and the shared dam break (the migration test
-# reads it too). PMPS_RANK_VARIANT=1 swaps them: the
-# rank-count variant from which docs/validation.md takes the scatter (its tables then go to
-# results/tests/rank_variant/)
+# reads it too). PMPS_RANK_VARIANT=1 swaps them: the rank-count variant from which
+# docs/validation.md takes the scatter (its tables then go to results/tests/rank_variant/)
 RANK_VARIANT = os.environ.get("PMPS_RANK_VARIANT", "") == "1"
 
 
@@ -158,8 +157,8 @@ class BackgroundRuns:
 
     Why: these cases are small (300-7,000 fluid particles), and on two cores two one-rank runs
     side by side finish sooner than the same two runs one after the other on two ranks each
-    (the Lobovsky dam break to 0.25 s: 16.2 s on 2 ranks, 19.7 s for two 1-rank runs at once,
-    31 and 19 CPU-s a run). They take the cores that the rest of the suite leaves idle (pytest
+    (the Lobovsky dam break to 0.25 s: 19.7 s for two 1-rank runs at once, against 2 x 16.2 s
+    on 2 ranks; 19 and 31 CPU-s a run). They take the cores that the rest of the suite leaves idle (pytest
     itself, mpiexec start-ups, one-process tests), cost the tests in front about 1 % of a core
     while those keep both cores busy, and have both cores once tests/validation waits for them.
 
