@@ -8,6 +8,7 @@ the tests/mpi tests not marked `slow` (under 2 minutes on 2 cores); `./run.sh te
 """
 import os
 import re
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -150,9 +151,15 @@ def assert_one_error_line(r, expect, code=2):
     assert "Traceback" not in r.stderr + r.stdout
 
 
+# The background runs' scheduling: SCHED_IDLE where chrt is (they run only on a core that no
+# test wants; at nice 19 a 1-rank run beside a 2-rank test slowed it by 10-110 %, by the latency
+# it adds to each of the test's wake-ups), else nice 19
+LOWEST_PRIORITY = ["chrt", "--idle", "0"] if shutil.which("chrt") else ["nice", "-n", "19"]
+
+
 class BackgroundRuns:
     """The `pmps run`s that fixtures need (the validations' and the sessile drops'), started as
-    soon as the session's tests are collected, at the lowest CPU priority (nice 19), the
+    soon as the session's tests are collected, at the lowest CPU priority (LOWEST_PRIORITY), the
     costliest first, as many at a time as their ranks fit on the machine's cores.
 
     Why: these cases are small (300-7,000 fluid particles), and on two cores two one-rank runs
@@ -217,7 +224,7 @@ class BackgroundRuns:
                 self.dir = Path(tempfile.mkdtemp(prefix="pmps-background-"))
             d = self.dir / label
             d.mkdir()
-            cmd = ["nice", "-n", "19", "mpiexec", "--quiet", "-n", str(self.ranks[label]),
+            cmd = [*LOWEST_PRIORITY, "mpiexec", "--quiet", "-n", str(self.ranks[label]),
                    PYTHON, "-m", "pmps",
                    *[str(a) for a in self.specs[label]], "--out", str(d / "out.h5")]
             log = open(d / "log.txt", "w+")
@@ -256,7 +263,6 @@ class BackgroundRuns:
         return self.walls[label]
 
     def stop(self):
-        import shutil
         with self.lock:
             self.queue.clear()
             for proc, log, _, _ in self.running.values():
