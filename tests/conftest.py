@@ -8,7 +8,6 @@ the tests/mpi tests not marked `slow` (under 2 minutes on 2 cores); `./run.sh te
 """
 import os
 import re
-import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -151,10 +150,11 @@ def assert_one_error_line(r, expect, code=2):
     assert "Traceback" not in r.stderr + r.stdout
 
 
-# The background runs' scheduling: SCHED_IDLE where chrt is (they run only on a core that no
-# test wants; at nice 19 a 1-rank run beside a 2-rank test slowed it by 10-110 %, by the latency
-# it adds to each of the test's wake-ups), else nice 19
-LOWEST_PRIORITY = ["chrt", "--idle", "0"] if shutil.which("chrt") else ["nice", "-n", "19"]
+# The background runs' priority. At nice 19 a 1-rank run beside a 2-rank test slows the test
+# (by 10-110 %, measured on the 1k dam break) and takes part of its ranks' waiting time; under
+# SCHED_IDLE (chrt --idle) it leaves the test alone but gets less done, and the whole suite took
+# longer (471 s against 443 s from a fresh clone)
+LOWEST_PRIORITY = ["nice", "-n", "19"]
 
 
 class BackgroundRuns:
@@ -166,8 +166,9 @@ class BackgroundRuns:
     side by side finish sooner than the same two runs one after the other on two ranks each
     (the Lobovsky dam break to 0.25 s: 19.7 s for two 1-rank runs at once, against 2 x 16.2 s
     on 2 ranks; 19 and 31 CPU-s a run). They take the cores that the rest of the suite leaves idle (pytest
-    itself, mpiexec start-ups, one-process tests), cost the tests in front about 1 % of a core
-    while those keep both cores busy, and have both cores once tests/validation waits for them.
+    itself, mpiexec start-ups, one-process tests, a 2-rank test's waiting ranks; at a cost to the
+    tests beside them, LOWEST_PRIORITY), and have both cores once tests/validation waits for
+    them.
 
     A test module declares them as BACKGROUND = {fixture name: {label: (cost, pmps arguments
     without --out[, ranks])}} (cost: the run's CPU seconds, for the order; ranks: the
@@ -263,6 +264,7 @@ class BackgroundRuns:
         return self.walls[label]
 
     def stop(self):
+        import shutil
         with self.lock:
             self.queue.clear()
             for proc, log, _, _ in self.running.values():
