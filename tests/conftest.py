@@ -10,6 +10,7 @@ import os
 import re
 import subprocess
 import sys
+import threading
 from pathlib import Path
 
 import pytest
@@ -165,10 +166,10 @@ class BackgroundRuns:
     Why: these cases are small (300-7,000 fluid particles), and on two cores two one-rank runs
     side by side finish sooner than the same two runs one after the other on two ranks each
     (the Lobovsky dam break to 0.25 s: 19.7 s for two 1-rank runs at once, against 2 x 16.2 s
-    on 2 ranks; 19 and 31 CPU-s a run). They take the cores that the rest of the suite leaves idle (pytest
-    itself, mpiexec start-ups, one-process tests, a 2-rank test's waiting ranks; at a cost to the
-    tests beside them, LOWEST_PRIORITY), and have both cores once tests/validation waits for
-    them.
+    on 2 ranks; 19 and 31 CPU-s a run). They take the cores that the rest of the suite leaves
+    idle (pytest itself, mpiexec start-ups, one-process tests, a 2-rank test's waiting ranks; at
+    a cost to the tests beside them, LOWEST_PRIORITY), and have both cores once tests/validation
+    waits for them.
 
     A test module declares them as BACKGROUND = {fixture name: {label: (cost, pmps arguments
     without --out[, ranks])}} (cost: the run's CPU seconds, for the order; ranks: the
@@ -176,7 +177,6 @@ class BackgroundRuns:
     the run's output file, and `background_runs.wall(label)` its wall time."""
 
     def __init__(self):
-        import threading
         self.dir = None
         self.queue, self.running, self.done = [], {}, {}
         self.specs, self.ranks, self.walls = {}, {}, {}
@@ -198,7 +198,6 @@ class BackgroundRuns:
             self.queue.sort(key=lambda c: -c[0])
             self._start()
         if self.thread is None:
-            import threading
             # a finished run makes room for the next even while one long test holds pytest
             self.thread = threading.Thread(target=self._keep_going, daemon=True)
             self.thread.start()
