@@ -48,7 +48,13 @@ class FirstMomentDetector(NumberDensityDetector):
         self.threshold = sim.case.data["method"]["surface_moment"]
 
     def detect(self, sim, n_star, counts):
-        moment = np.zeros(sim.centres.size)
-        first_moment(sim.local["position"], sim.centres, *sim.neighbours.short_rows(), sim.re_nd,
+        # the moment only where the number-density test holds: elsewhere it decides nothing, and
+        # over every centre its pass took 4 % of a 3D step (100k, 1 rank)
+        surface = super().detect(sim, n_star, counts)
+        k = np.flatnonzero(surface)
+        start, end, indices = sim.neighbours.short_rows()
+        moment = np.zeros(k.size)
+        first_moment(sim.local["position"], sim.centres[k], start[k], end[k], indices, sim.re_nd,
                      moment, sim.space)
-        return super().detect(sim, n_star, counts) & (moment > self.threshold)
+        surface[k] = moment > self.threshold
+        return surface
