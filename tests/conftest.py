@@ -11,6 +11,7 @@ import re
 import subprocess
 import sys
 import threading
+import time
 from pathlib import Path
 
 import pytest
@@ -203,7 +204,6 @@ class BackgroundRuns:
             self.thread.start()
 
     def _keep_going(self):
-        import time
         while True:
             time.sleep(0.2)
             self.poll()
@@ -212,7 +212,6 @@ class BackgroundRuns:
         """Start queued runs, the costliest first, while their ranks fit on the free cores (one
         run at least: a run of more ranks than cores starts alone)."""
         import tempfile
-        import time
         while self.queue:
             busy = sum(self.ranks[label] for label in self.running)
             fits = [k for k, (_, label) in enumerate(self.queue)
@@ -233,7 +232,6 @@ class BackgroundRuns:
             self.running[label] = (proc, log, d, time.monotonic())
 
     def poll(self):
-        import time
         with self.lock:
             for label, (proc, log, d, start) in list(self.running.items()):
                 if proc.poll() is not None:
@@ -245,7 +243,6 @@ class BackgroundRuns:
             self._start()
 
     def wait(self, label, timeout=1800):
-        import time
         if label not in self.specs:
             raise KeyError(f"{label}: no background run of that name was declared")
         end = time.monotonic() + timeout
