@@ -118,8 +118,8 @@ README_ROWS = [
      "linear theory"),
     ("sloshing in 3D, L/l0 = 40, 11,520 particles (`./run.sh validate`)",
      "first-mode period {fine_sloshing_3d_period}", "linear theory"),
-    ("spherical drop in 3D", "Laplace pressure {laplace_spherical_drop} (a known excess, "
-     "see docs)", "2σ/R"),
+    ("spherical drop in 3D, R = 8 l0 / 16 l0 (`./run.sh validate`)", "Laplace pressure "
+     "{laplace_spherical_drop} / {fine_laplace_spherical_drop} (a known excess, see docs)", "2σ/R"),
     ("dam break against a box in 3D (SPHERIC test 2), 5280 particles",
      "water heights within {spheric_H2_rms,spheric_H3_rms,spheric_H4_rms:range} rms (H2–H4); "
      "impact on the box {spheric_P1_arrival:abs} late", "Kleefsman et al. 2005"),

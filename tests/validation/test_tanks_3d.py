@@ -194,6 +194,40 @@ def test_spherical_drop_laplace_pressure(spherical_drop, results_dir):
     band("laplace_spherical_drop", error)
 
 
+SPHERICAL_DROP_RADII = (8, 12, 16)   # R / l0 of the resolution series (R = 2 mm)
+
+
+@pytest.mark.fine
+@pytest.mark.validation
+def test_fine_spherical_drop_converges(tmp_path, results_dir):
+    """The spherical drop at R = 8, 12 and 16 l0 (2176 to 17,256 fluid particles; ./run.sh
+    validate, 3 min on 2 ranks, 6 on one): its excess over 2 sigma / R, measured as in the
+    suite's test, falls at each refinement, and at R = 16 l0 it is in its band
+    (docs/validation.md)."""
+    ranks = validation_ranks(2)
+    rows, errors = ["| R / l0 | fluid particles | pressure inside vs 2 sigma/R | wall [s] |",
+                    "|---|---|---|---|"], []
+    for n in SPHERICAL_DROP_RADII:
+        out = tmp_path / f"spherical_drop_{n}.h5"
+        start = clock.monotonic()
+        run_pmps(["run", "cases/spherical_drop.toml", "--quiet", "--out", out,
+                  "--set", f"particles.spacing={0.002 / n!r}"], np=ranks, timeout=3600)
+        wall = clock.monotonic() - start
+        with pmps.open(out) as res:
+            l0, kind, time = res.attrs["l0"], res.kind, res.times
+            position, pressure, active = (res.series(k) for k in ("position", "pressure", "active"))
+        fluid = kind == 0
+        assert time[-1] >= 0.06 - 1e-9 and active[:, fluid].all()
+        errors.append(drop_laplace_error(results_dir, f"spherical_drop_{n}_laplace.md", time,
+                                         position, pressure, fluid, l0, 0.02361, t_from=0.02))
+        rows.append(f"| {n} | {fluid.sum()} | {errors[-1]:+.1%} | {wall:.0f} |")
+    write_report(results_dir, "spherical_drop_convergence.md",
+                 f"The spherical drop (cases/spherical_drop.toml, R = 2 mm) on {ranks} rank(s), "
+                 "the pressure more than 4 l0 inside over 20-60 ms:\n\n" + "\n".join(rows))
+    assert all(a > b for a, b in zip(errors, errors[1:])), errors
+    band("fine_laplace_spherical_drop", errors[-1])
+
+
 @pytest.fixture(scope="module")
 def spherical_drop(background_runs):
     """cases/spherical_drop.toml to its end (60 ms): the output file."""
