@@ -15,20 +15,23 @@ import sys
 import time
 from pathlib import Path
 
+# the developed flow's rows start at this simulated time [s] (below)
+DEVELOPED = 0.1
 SIZES = {"1k": 24, "20k": 100, "40k": 141, "80k": 200}  # columns of the 0.25 m water column
 STEPS = {"1k": 200, "20k": 30, "40k": 20, "80k": 12}
 # 3D (`pmps bench --3d`): cases/dam_break_3d.toml, the same column over the tank's 0.15 m width,
-# a/l0 columns along x (1.2 (a/l0)^3 fluid particles)
+# a/l0 columns along x (1.2 (a/l0)^3 fluid particles); the developed flow's rows at 100k show
+# what the start's hide (CG's iterations grow as the particles leave the lattice)
 SIZES_3D = {"100k-3d": 44, "400k-3d": 69, "1M-3d": 94}
 STEPS.update({"100k-3d": 6, "400k-3d": 3, "1M-3d": 2})
 THREE_D_ROWS = [("100k-3d", 1, 0.0), ("100k-3d", 2, 0.0), ("400k-3d", 1, 0.0), ("400k-3d", 2, 0.0),
-                ("1M-3d", 1, 0.0), ("1M-3d", 2, 0.0)]
+                ("1M-3d", 1, 0.0), ("1M-3d", 2, 0.0),
+                ("100k-3d", 1, DEVELOPED), ("100k-3d", 2, DEVELOPED)]
 # (size, ranks, start) rows of the default table: 1 and 2 ranks at each size, plus 40k on 2 ranks
 # for weak scaling against 20k on 1, timed from the start (particles still on the lattice, the
 # column just released); and at 1k and 20k once more in the developed flow (the surge running
 # along the floor at t = DEVELOPED s), which costs more a step: particles off the lattice make
 # the kernels' distance tests unpredictable and CG needs more iterations
-DEVELOPED = 0.1
 DEFAULT_ROWS = [("1k", 1, 0.0), ("1k", 2, 0.0), ("20k", 1, 0.0), ("20k", 2, 0.0), ("40k", 2, 0.0),
                 ("80k", 1, 0.0), ("80k", 2, 0.0), ("1k", 1, DEVELOPED), ("20k", 1, DEVELOPED),
                 ("20k", 2, DEVELOPED)]
@@ -42,8 +45,11 @@ def main(argv):
     p = argparse.ArgumentParser(prog="pmps bench", description=__doc__)
     p.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     p.add_argument("--size", default="1k")
-    p.add_argument("--from-time", type=float, default=0.0, help=argparse.SUPPRESS)
-    p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k (default: the standard table); "
+    p.add_argument("--from-time", type=float, default=0.0,
+                   help="with --sizes: time the rows from this simulated time [s] (the developed "
+                        "flow is %g s), not from the start" % DEVELOPED)
+    p.add_argument("--sizes", help="comma list of 1k, 20k, 40k, 80k, with --3d of 100k-3d, "
+                                   "400k-3d, 1M-3d (default: the standard table); "
                                    "the table's other rows stay as they were measured")
     p.add_argument("--ranks", default="1,2", help="comma list of rank counts (with --sizes)")
     p.add_argument("--out", default="bench/results.md")
@@ -54,8 +60,8 @@ def main(argv):
                         "table" % LIVE_STEPS)
     p.add_argument("--3d", dest="three_d", action="store_true",
                    help="time only the 3D dam break (cases/dam_break_3d.toml at about 100k, 400k "
-                        "and 1M fluid particles, 1 and 2 ranks) and add those rows to the "
-                        "existing table")
+                        "and 1M fluid particles, 1 and 2 ranks, and 100k in the developed flow) "
+                        "and add those rows to the existing table")
     p.add_argument("--live", choices=("off", "on"), help=argparse.SUPPRESS)
     p.add_argument("--steps", type=int, help=argparse.SUPPRESS)
     args, petsc = p.parse_known_args(argv)
@@ -64,11 +70,11 @@ def main(argv):
     if args.live_cost:
         plan = [(LIVE_SIZE, LIVE_RANKS, 0.0, "off"), (LIVE_SIZE, LIVE_RANKS, 0.0, "on")]
     elif args.three_d:
-        plan = ([(s, int(r), 0.0, None) for s in args.sizes.split(",")
+        plan = ([(s, int(r), args.from_time, None) for s in args.sizes.split(",")
                  for r in args.ranks.split(",")] if args.sizes
                 else [row + (None,) for row in THREE_D_ROWS])
     else:
-        plan = ([(s, int(r), 0.0, None) for s in args.sizes.split(",")
+        plan = ([(s, int(r), args.from_time, None) for s in args.sizes.split(",")
                  for r in args.ranks.split(",")] if args.sizes
                 else [row + (None,) for row in DEFAULT_ROWS])
     runs = {key: [] for key in plan}
@@ -301,25 +307,11 @@ def _write(rows, out, petsc):
             f"| {r['est_wall_per_simulated_second_s']:.0f} | {r.get('measured_utc', '?')} |")
     by = {(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows}
 
-    def efficiency(one, two):
-        """of the fastest runs, and the range over the repeats taken pairwise (rows of two
-        sittings are not compared: the machine's speed differs between sittings)"""
-        if one.get("measured_utc") != two.get("measured_utc"):
-            return "not given (the two rows come from different sittings)"
-        best = one["us_per_particle_step"] / (2 * two["us_per_particle_step"])
-        pairs = [a / (2 * b) for a, b in zip(one["runs_us_per_particle_step"],
-                                             two["runs_us_per_particle_step"])]
-        return f"{best:.0%} (run by run {min(pairs):.0%}–{max(pairs):.0%})"
-    eff = []
-    for t0 in sorted({key[2] for key in by}):
-        for size in SIZES:
-            if (size, 1, t0) in by and (size, 2, t0) in by:
-                eff.append(f"- {size}, {_flow(by[(size, 1, t0)])}: parallel efficiency 1 -> 2 "
-                           f"ranks {efficiency(by[(size, 1, t0)], by[(size, 2, t0)])}")
+    eff = _scaling(by, SIZES)
     if ("20k", 1, 0.0) in by and ("40k", 2, 0.0) in by:
         # the same work per rank: wall time per step 20k/1 over 40k/2 (~ us ratio / 2 per particle)
         eff.append("- weak scaling, 20k on 1 rank -> 40k on 2 ranks: efficiency "
-                   f"{efficiency(by[('20k', 1, 0.0)], by[('40k', 2, 0.0)])}")
+                   f"{_efficiency(by[('20k', 1, 0.0)], by[('40k', 2, 0.0)])}")
     if eff:
         lines += ["", "Scaling (wall time per step):"] + eff
     lines += ["", "Reference: MPS-Basic (C++, Eigen BiCGSTAB + Jacobi, OpenMP) on this kind of machine: "
@@ -331,6 +323,25 @@ def _write(rows, out, petsc):
     out.write_text("\n".join(lines) + "\n")
 
 
+def _efficiency(one, two):
+    """1 -> 2 ranks, of the fastest runs, and the range over the repeats taken pairwise (rows of
+    two sittings are not compared: the machine's speed differs between sittings)."""
+    if one.get("measured_utc") != two.get("measured_utc"):
+        return "not given (the two rows come from different sittings)"
+    best = one["us_per_particle_step"] / (2 * two["us_per_particle_step"])
+    pairs = [a / (2 * b) for a, b in zip(one["runs_us_per_particle_step"],
+                                         two["runs_us_per_particle_step"])]
+    return f"{best:.0%} (run by run {min(pairs):.0%}–{max(pairs):.0%})"
+
+
+def _scaling(by, sizes):
+    """A line per size and flow measured on both 1 and 2 ranks. by: (size, ranks, from) -> row."""
+    return [f"- {size}, {_flow(by[(size, 1, t0)])}: parallel efficiency 1 -> 2 ranks "
+            f"{_efficiency(by[(size, 1, t0)], by[(size, 2, t0)])}"
+            for t0 in sorted({key[2] for key in by}) for size in sizes
+            if (size, 1, t0) in by and (size, 2, t0) in by]
+
+
 def _three_d_section(rows):
     """The 3D dam break (`pmps bench --3d`): its own table."""
     lines = ["", "## 3D", "",
@@ -338,19 +349,24 @@ def _three_d_section(rows):
              "tank) at three spacings, by `./run.sh bench --3d`. Per fluid particle as above "
              "(the tank's walls add 1-2 solid particles per fluid one); each row the fastest of "
              "its runs (interleaved with the other rows of its sitting), their number and when.", "",
-             "| size | fluid particles | all particles | ranks | µs/particle-step | all runs "
+             "| size | fluid particles | all particles | ranks | flow | µs/particle-step | all runs "
              "| runs | neighbours | PPE assembly | PPE solve | rest | CG it/step | peak MiB/rank "
              "| est. wall s per simulated s | measured |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    rows = sorted(rows, key=lambda r: (r.get("from_time_s", 0.0), SIZES_3D[r["size"]], r["ranks"]))
     for r in rows:
         s, runs = r["split_us_per_particle_step"], r["runs_us_per_particle_step"]
         lines.append(
             f"| {r['size']} | {r['fluid_particles']} | {r['all_particles']} | {r['ranks']} "
-            f"| {r['us_per_particle_step']:.2f} | {min(runs):.2f}–{max(runs):.2f} | {len(runs)} "
+            f"| {_flow(r)} | {r['us_per_particle_step']:.2f} | {min(runs):.2f}–{max(runs):.2f} | {len(runs)} "
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} "
             f"| {s['rest']:.2f} | {r['cg_iterations_per_step']:.1f} "
             f"| {r['peak_memory_mib_per_rank']:.0f} | {r['est_wall_per_simulated_second_s']:.0f} "
             f"| {r.get('measured_utc', '?')} |")
+    eff = _scaling({(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows},
+                   SIZES_3D)
+    if eff:
+        lines += ["", "Scaling (wall time per step):"] + eff
     return lines
 
 

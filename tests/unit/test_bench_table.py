@@ -86,3 +86,23 @@ def test_the_time_left_scales_the_time_so_far_by_the_work_left():
     expect = 10.0 * _work(big) / _work(small)
     unit, value = ("min", expect / 60) if expect >= 90 else ("s", expect)
     assert left == f", about {value:.0f} {unit} left"
+
+
+def test_the_3d_table_names_each_rows_flow_and_scales_rows_of_one_sitting(tmp_path):
+    """The developed flow's 3D rows (`pmps bench --3d --sizes 100k-3d --from-time 0.1`) sit
+    below the start's with their flow named, and each size and flow measured on 1 and 2 ranks
+    in one sitting gets its efficiency."""
+    developed = [_row("100k-3d", 1, 12.0, "b"), _row("100k-3d", 2, 8.0, "b")]
+    for r in developed:
+        r["from_time_s"] = 0.1
+    rows = [_row("100k-3d", 1, 10.0, "a"), _row("100k-3d", 2, 5.0, "a"),
+            _row("1M-3d", 1, 11.0, "a"), _row("1M-3d", 2, 6.0, "c")] + developed
+    out = tmp_path / "results.md"
+    _write(rows, out, [])
+    three_d = out.read_text().split("## 3D")[1]
+    table = [ln for ln in three_d.splitlines() if ln.startswith("| 100k-3d")]
+    assert [ln.split(" | ")[4] for ln in table] == ["start", "start", "developed (t = 0.1 s)",
+                                                      "developed (t = 0.1 s)"]
+    assert "- 100k-3d, start: parallel efficiency 1 -> 2 ranks 100%" in three_d
+    assert "- 100k-3d, developed (t = 0.1 s): parallel efficiency 1 -> 2 ranks 75%" in three_d
+    assert "- 1M-3d, start: parallel efficiency 1 -> 2 ranks not given" in three_d
