@@ -138,9 +138,10 @@ def ppe_matrix(pos, kind, density, unknown, centres, start, short_end, end, indi
                 r_ij, _, r = separation(pos, i, j, dim)
                 if r >= re:
                     continue
-                a_ko = weight(r, re) * 2.0 / (density[i] + density[j])
                 if laplacian == HIGHER_ORDER:
                     a_ko = laplacian_scale * re / (r * r * r) * 2.0 / (density[i] + density[j])
+                else:
+                    a_ko = weight(r, re) * 2.0 / (density[i] + density[j])
                 a = a_ko
                 if fitted:
                     c = fit_coupling(r_ij, r, re, coeff, dim)
