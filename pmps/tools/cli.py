@@ -257,10 +257,12 @@ def cmd_run(argv):
         stored = stored_petsc_options(args.restart)
     init(stored + case_opts + petsc + ["-options_left"] * ("-options_left" not in " ".join(petsc)))
     from petsc4py import PETSc
+    from pmps.physics.pressure.laplacian import LAPLACIANS
     from pmps.physics.pressure.solve import check_options
     check_options(comm, _option_sources([
         (stored, f"{args.restart} (the options stored in it)"),
-        (case_opts, f"{case.path}: solver.options"), (petsc, "command line")]))
+        (case_opts, f"{case.path}: solver.options"), (petsc, "command line")]),
+        symmetric=LAPLACIANS.get(case.data["method"]["laplacian"]).symmetric)
     opts = PETSc.Options().getAll()
     # a flag (-options_left, -ksp_monitor) has no value: getAll gives None or ""
     options_text = " ".join(f"-{k} {v}".strip() if v not in (None, "") else f"-{k}"

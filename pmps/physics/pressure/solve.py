@@ -232,10 +232,11 @@ CHECK_PREFIX = "pmps_check_"
 _SILENT = re.compile(r"monitor|view|converged_reason|draw|^log|^options_|^info$|^help$|^history")
 
 
-def check_options(comm, sources=None, prefix=""):
+def check_options(comm, sources=None, prefix="", symmetric=True):
     """Collective. Try the PETSc options in the database on a small system the way the pressure
-    solve will use them, before the run starts: CG set up and applied once with each
-    preconditioner the run may choose (-pc_type, or the ones pmps picks by size). Raises
+    solve will use them, before the run starts: CG (GMRES where the case's Laplacian is not
+    symmetric) set up and applied once with each preconditioner the run may choose (-pc_type,
+    or the ones pmps picks by size). Raises
     PmpsError, the same on every rank, with one line naming the option, its value and what
     PETSc accepts. sources: option name (no dash) -> where it was given ("the command line",
     "CASE: solver.options", ...), for the message.
@@ -250,7 +251,8 @@ def check_options(comm, sources=None, prefix=""):
     sources = sources or {}
     auto = not opts.hasName(prefix + "pc_type")
     candidates = ([opts.getString(prefix + "pc_type")] if not auto else
-                  [_default_pc(comm.size, SMALL_SYSTEM - 1), _default_pc(comm.size, SMALL_SYSTEM)])
+                  [_default_pc(comm.size, SMALL_SYSTEM - 1, symmetric),
+                   _default_pc(comm.size, SMALL_SYSTEM, symmetric)])
     problem = None
     if not auto and candidates[0] == "eisenstat" and comm.size > 1:
         # PETSc would fail in the first solve (and crash at exit)
@@ -265,7 +267,7 @@ def check_options(comm, sources=None, prefix=""):
         for pc_type in candidates:
             if problem:
                 break
-            problem = _try_solver(comm, trial, pc_type, auto, sources, given, prefix)
+            problem = _try_solver(comm, trial, pc_type, auto, sources, given, prefix, symmetric)
     finally:
         for k in opts.getAll():
             if k.startswith(CHECK_PREFIX):
@@ -297,15 +299,17 @@ def _laplacian(comm, rows_per_rank=8):
     return A
 
 
-def _try_solver(comm, trial, pc_type, auto, sources, given, prefix):
-    """None if the trial solver with this preconditioner sets up and applies, else the message."""
+def _try_solver(comm, trial, pc_type, auto, sources, given, prefix, symmetric=True):
+    """None if the trial solver with this preconditioner sets up and applies, else the message.
+    The trial matrix is symmetric either way: a run's preconditioner is built on a symmetric
+    matrix whether its Laplacian is or not."""
     A = _laplacian(comm)
     b, x = A.createVecLeft(), A.createVecRight()
     b.set(1.0)
     x.set(0.0)
     ksp = None
     try:
-        ksp = _configured_ksp(comm, trial, pc_type, auto)
+        ksp = _configured_ksp(comm, trial, pc_type, auto, symmetric)
         ksp.setOperators(A, A)
         ksp.setFromOptions()
         problem = _tolerance_problem(ksp, sources, given, prefix)
