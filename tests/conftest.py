@@ -288,7 +288,8 @@ WARM_UP = {
 
 
 def _compile_kernels_side_by_side(quick=False):
-    """With an empty kernel cache (a fresh clone), compile the kernels before the tests start:
+    """With an empty kernel cache (a fresh clone), compile the kernels before the tests start
+    (pytest_collection_finish: when the selection has pmps runs, tests/mpi or tests/validation):
     two steps of each run of WARM_UP, the 2D set and the 3D set in two processes at once (about
     20 s; for --quick, whose runs use fewer kernels, the first run of each set). Otherwise a kernel compiles where it is first used, on every rank of that run and in
     the background runs beside it (in a fresh clone the suite took 465 s and 885 CPU-s, against
@@ -324,7 +325,11 @@ def pytest_collection_finish(session):
     kernels are compiled, if the cache is empty)."""
     if session.config.option.collectonly:
         return
-    _compile_kernels_side_by_side(quick=session.config.getoption("--quick"))
+    # the warm-up is for the pmps processes of tests/mpi and tests/validation; a selection of
+    # unit tests alone compiles what it uses in pytest's own process
+    runners = [ROOT / "tests" / "mpi", ROOT / "tests" / "validation"]
+    if any(d in Path(str(item.fspath)).resolve().parents for item in session.items for d in runners):
+        _compile_kernels_side_by_side(quick=session.config.getoption("--quick"))
     for item in session.items:
         for runs in _background_of(item):
             BACKGROUND.add(runs)
