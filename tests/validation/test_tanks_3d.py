@@ -183,15 +183,22 @@ def test_spherical_drop_laplace_pressure(spherical_drop, results_dir):
     3D quadric fit) holds Laplace's 2 sigma / R inside (R of the particles' volume): the
     pressure more than 4 l0 inside, averaged over 20-60 ms (it settles in about 20 ms; over
     5-20 ms its mean is 10 % lower, with a standard error of 7 %); no particle lost."""
-    with pmps.open(spherical_drop) as res:
+    error, _ = _spherical_drop_error(spherical_drop, results_dir, "spherical_drop_laplace.md")
+    band("laplace_spherical_drop", error)
+
+
+def _spherical_drop_error(out, results_dir, report):
+    """A run of cases/spherical_drop.toml that reached its end (60 ms) and kept every particle:
+    its Laplace error over 20-60 ms (the table written to results_dir/report), and its fluid
+    particle count."""
+    with pmps.open(out) as res:
         l0, kind, time = res.attrs["l0"], res.kind, res.times
         position, pressure, active = (res.series(n) for n in ("position", "pressure", "active"))
     fluid = kind == 0
-    error = drop_laplace_error(results_dir, "spherical_drop_laplace.md", time, position,
-                               pressure, fluid, l0, 0.02361, t_from=0.02)
     assert time[-1] >= 0.06 - 1e-9
     assert active[:, fluid].all()
-    band("laplace_spherical_drop", error)
+    return drop_laplace_error(results_dir, report, time, position, pressure, fluid, l0, 0.02361,
+                              t_from=0.02), int(fluid.sum())
 
 
 SPHERICAL_DROP_RADII = (8, 12, 16)   # R / l0 of the resolution series (R = 2 mm)
@@ -213,14 +220,9 @@ def test_fine_spherical_drop_converges(tmp_path, results_dir):
         run_pmps(["run", "cases/spherical_drop.toml", "--quiet", "--out", out,
                   "--set", f"particles.spacing={0.002 / n!r}"], np=ranks, timeout=3600)
         wall = clock.monotonic() - start
-        with pmps.open(out) as res:
-            l0, kind, time = res.attrs["l0"], res.kind, res.times
-            position, pressure, active = (res.series(k) for k in ("position", "pressure", "active"))
-        fluid = kind == 0
-        assert time[-1] >= 0.06 - 1e-9 and active[:, fluid].all()
-        errors.append(drop_laplace_error(results_dir, f"spherical_drop_{n}_laplace.md", time,
-                                         position, pressure, fluid, l0, 0.02361, t_from=0.02))
-        rows.append(f"| {n} | {fluid.sum()} | {errors[-1]:+.1%} | {wall:.0f} |")
+        error, fluid = _spherical_drop_error(out, results_dir, f"spherical_drop_{n}_laplace.md")
+        errors.append(error)
+        rows.append(f"| {n} | {fluid} | {error:+.1%} | {wall:.0f} |")
     write_report(results_dir, "spherical_drop_convergence.md",
                  f"The spherical drop (cases/spherical_drop.toml, R = 2 mm) on {ranks} rank(s), "
                  "the pressure more than 4 l0 inside over 20-60 ms:\n\n" + "\n".join(rows))
