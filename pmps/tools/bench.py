@@ -139,14 +139,15 @@ def _key(r):
 def _merged(old, rows, old_date=None):
     """The table's rows after a sitting: each new row replaces the old row of its size, rank
     count, flow and live setting; the other old rows keep their own sitting (dated old_date
-    where they carry no date). Order: the 2D rows as in DEFAULT_ROWS (others after them), the
-    3D rows by size, then ranks, the live-view rows last."""
+    where they carry no date). Order: the 2D rows as in DEFAULT_ROWS, the 3D rows as in
+    THREE_D_ROWS (the start's, then the developed flow's; other rows after those of their
+    dimension, by size, then ranks), the live-view rows last."""
     again = {_key(r) for r in rows}
     kept = [dict(r) for r in old if _key(r) not in again]
     for r in kept:
         if old_date and "measured_utc" not in r:
             r["measured_utc"] = old_date
-    default = {(size, ranks, t0): k for k, (size, ranks, t0) in enumerate(DEFAULT_ROWS)}
+    default = {row: k for k, row in enumerate(DEFAULT_ROWS + THREE_D_ROWS)}
     sizes = {s: k for k, s in enumerate(list(SIZES) + list(SIZES_3D))}
 
     def place(r):
@@ -305,8 +306,7 @@ def _write(rows, out, petsc):
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} | {s['rest']:.2f} "
             f"| {r['cg_iterations_per_step']:.1f} | {r['peak_memory_mib_per_rank']:.0f} | {r['solver']} "
             f"| {r['est_wall_per_simulated_second_s']:.0f} | {r.get('measured_utc', '?')} |")
-    by = {(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows}
-
+    by = _by_key(rows)
     eff = _scaling(by, SIZES)
     if ("20k", 1, 0.0) in by and ("40k", 2, 0.0) in by:
         # the same work per rank: wall time per step 20k/1 over 40k/2 (~ us ratio / 2 per particle)
@@ -334,6 +334,11 @@ def _efficiency(one, two):
     return f"{best:.0%} (run by run {min(pairs):.0%}–{max(pairs):.0%})"
 
 
+def _by_key(rows):
+    """(size, ranks, from_time_s) -> row."""
+    return {(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows}
+
+
 def _scaling(by, sizes):
     """A line per size and flow measured on both 1 and 2 ranks. by: (size, ranks, from) -> row."""
     return [f"- {size}, {_flow(by[(size, 1, t0)])}: parallel efficiency 1 -> 2 ranks "
@@ -346,25 +351,25 @@ def _three_d_section(rows):
     """The 3D dam break (`pmps bench --3d`): its own table."""
     lines = ["", "## 3D", "",
              "cases/dam_break_3d.toml (the Martin & Moyce column over the full 0.15 m width of the "
-             "tank) at three spacings, by `./run.sh bench --3d`. Per fluid particle as above "
+             "tank) at three spacings, from the start and at 100k from the developed flow too, by "
+             "`./run.sh bench --3d`. Per fluid particle as above "
              "(the tank's walls add 1-2 solid particles per fluid one); each row the fastest of "
              "its runs (interleaved with the other rows of its sitting), their number and when.", "",
-             "| size | fluid particles | all particles | ranks | flow | µs/particle-step | all runs "
-             "| runs | neighbours | PPE assembly | PPE solve | rest | CG it/step | peak MiB/rank "
+             "| size | fluid particles | all particles | ranks | flow | µs/particle-step "
+             "| all runs | runs | neighbours | PPE assembly | PPE solve | rest | CG it/step | peak MiB/rank "
              "| est. wall s per simulated s | measured |",
              "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
-    rows = sorted(rows, key=lambda r: (r.get("from_time_s", 0.0), SIZES_3D[r["size"]], r["ranks"]))
     for r in rows:
         s, runs = r["split_us_per_particle_step"], r["runs_us_per_particle_step"]
         lines.append(
             f"| {r['size']} | {r['fluid_particles']} | {r['all_particles']} | {r['ranks']} "
-            f"| {_flow(r)} | {r['us_per_particle_step']:.2f} | {min(runs):.2f}–{max(runs):.2f} | {len(runs)} "
+            f"| {_flow(r)} | {r['us_per_particle_step']:.2f} | {min(runs):.2f}–{max(runs):.2f} "
+            f"| {len(runs)} "
             f"| {s['neighbours']:.2f} | {s['ppe_assembly']:.2f} | {s['ppe_solve']:.2f} "
             f"| {s['rest']:.2f} | {r['cg_iterations_per_step']:.1f} "
             f"| {r['peak_memory_mib_per_rank']:.0f} | {r['est_wall_per_simulated_second_s']:.0f} "
             f"| {r.get('measured_utc', '?')} |")
-    eff = _scaling({(r["size"], r["ranks"], r.get("from_time_s", 0.0)): r for r in rows},
-                   SIZES_3D)
+    eff = _scaling(_by_key(rows), SIZES_3D)
     if eff:
         lines += ["", "Scaling (wall time per step):"] + eff
     return lines
